@@ -1,0 +1,342 @@
+"""Uniform Euler-Bernoulli beam with analytic mode shapes.
+
+The beam lies on the body x axis from x = 0 to x = L. Bending modes (in the
+body y and/or z direction) and optional axial modes are evaluated in closed
+form at Gauss-Legendre nodes on the axis, which carry the mass form
+``diag(rho A w_q)``; the cross-section rotary inertia goes to
+``central_inertia``.
+
+Bending shapes are written in the basis ``exp(s - b), exp(-s), cos s, sin s``
+(``s = b xi``, ``b = beta L``, ``xi = x / L``) so that nothing overflows or
+cancels for large ``b``.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .base import MaterialPoint, ModalBody
+
+__all__ = ["beam_body", "beam_roots", "beam_shape"]
+
+ENDS = ("clamped-free", "free-free", "pinned-free")
+_PLANES = ("y", "z")
+_N_PER_SEG = 16  # Gauss points per quadrature segment
+
+
+def _check_ends(ends) -> None:
+    if ends not in ENDS:
+        raise ValueError(f"ends: must be one of {ENDS}, got {ends!r}")
+
+
+def _check_count(name: str, value, minimum: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name}: must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _check_positive(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if isinstance(value, bool) or not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
+    return v
+
+
+def _characteristic(ends: str, b: float) -> float:
+    """Characteristic function, scaled by 1/cosh(b) so it stays O(1)."""
+    if ends == "clamped-free":  # cos b cosh b = -1
+        return math.cos(b) + 1.0 / math.cosh(b)
+    if ends == "free-free":  # cos b cosh b = 1
+        return math.cos(b) - 1.0 / math.cosh(b)
+    return math.sin(b) - math.cos(b) * math.tanh(b)  # tan b = tanh b
+
+
+@lru_cache(maxsize=None)
+def _root(ends: str, k: int) -> float:
+    """k-th (1-based) elastic root b = beta L, bracketed on one half/full period."""
+    pi = math.pi
+    if ends == "clamped-free":
+        lo, hi = (0.5, pi) if k == 1 else ((k - 1) * pi, k * pi)
+    elif ends == "free-free":
+        lo, hi = k * pi, (k + 1) * pi
+    else:
+        lo, hi = k * pi, k * pi + 0.5 * pi
+    return brentq(lambda b: _characteristic(ends, b), lo, hi, xtol=1e-300, maxiter=200)
+
+
+def beam_roots(ends: str, n: int) -> np.ndarray:
+    """First ``n`` elastic roots ``beta_k L`` of the bending characteristic equation.
+
+    Parameters
+    ----------
+    ends : {"clamped-free", "free-free", "pinned-free"}
+        End conditions at x = 0 and x = L. Rigid-body roots (b = 0) are excluded.
+    n : int
+        Number of roots.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n,)`` roots in ascending order, accurate to about 1e-15 relative.
+    """
+    _check_ends(ends)
+    n = _check_count("n", n)
+    return np.array([_root(ends, k) for k in range(1, n + 1)], dtype=float)
+
+
+def _coefficients(ends: str, b: float) -> tuple[float, float, float, float]:
+    """Coefficients of ``exp(s-b), exp(-s), cos s, sin s`` in the raw shape."""
+    e1, e2 = math.exp(-b), math.exp(-2.0 * b)
+    sb, cb = math.sin(b), math.cos(b)
+    if ends == "clamped-free":  # cosh - cos - sigma (sinh - sin)
+        d = 1.0 - e2 + 2.0 * e1 * sb
+        sigma = (1.0 + e2 + 2.0 * e1 * cb) / d
+        return (sb - cb - e1) / d, 0.5 * (1.0 + sigma), -1.0, sigma
+    if ends == "free-free":  # cosh + cos - sigma (sinh + sin)
+        d = 1.0 - e2 - 2.0 * e1 * sb
+        sigma = (1.0 + e2 - 2.0 * e1 * cb) / d
+        return (cb - sb - e1) / d, 0.5 * (1.0 + sigma), 1.0, -sigma
+    # pinned-free: sin + (sin b / sinh b) sinh
+    return sb / (1.0 - e2), -sb * e1 / (1.0 - e2), 0.0, 1.0
+
+
+def _raw_shape(ends: str, b: float, xi: np.ndarray):
+    a1, a2, a3, a4 = _coefficients(ends, b)
+    s = b * xi
+    ep, em, c, sn = np.exp(s - b), np.exp(-s), np.cos(s), np.sin(s)
+    phi = a1 * ep + a2 * em + a3 * c + a4 * sn
+    dphi = b * (a1 * ep - a2 * em - a3 * sn + a4 * c)
+    ddphi = b * b * (a1 * ep + a2 * em - a3 * c - a4 * sn)
+    return phi, dphi, ddphi
+
+
+def _unit_rule(sizes) -> tuple[np.ndarray, np.ndarray]:
+    """Composite Gauss-Legendre rule on [0, 1], equal segments of given sizes."""
+    n_seg = len(sizes)
+    xs, ws = [], []
+    for j, m in enumerate(sizes):
+        t, w = np.polynomial.legendre.leggauss(m)
+        xs.append((j + 0.5 * (t + 1.0)) / n_seg)
+        ws.append(0.5 * w / n_seg)
+    return np.concatenate(xs), np.concatenate(ws)
+
+
+def _auto_sizes(b_max: float, k_max: int) -> list[int]:
+    # 16-point segments with b_max / n_seg <= 4 integrate products of two modes
+    # to ~1e-15; never fewer than 4 * k_max + 40 points in total.
+    n_seg = max(math.ceil(b_max / 4.0) + 1, math.ceil((4 * k_max + 40) / _N_PER_SEG))
+    return [_N_PER_SEG] * n_seg
+
+
+@lru_cache(maxsize=None)
+def _bending_scale(ends: str, k: int) -> float:
+    b = _root(ends, k)
+    xi, w = _unit_rule([_N_PER_SEG] * (math.ceil(b / 4.0) + 2))
+    phi = _raw_shape(ends, b, xi)[0]
+    tip = _raw_shape(ends, b, np.array([1.0]))[0][0]
+    return math.copysign(1.0, tip) / math.sqrt(float(w @ phi**2))
+
+
+def beam_shape(ends: str, k: int, xi):
+    """k-th elastic bending mode of the unit beam and its xi derivatives.
+
+    Parameters
+    ----------
+    ends : {"clamped-free", "free-free", "pinned-free"}
+        End conditions (clamped / pinned end at xi = 0).
+    k : int
+        Elastic mode index, 1-based (rigid modes are not counted).
+    xi : array_like
+        Positions ``x / L`` in [0, 1].
+
+    Returns
+    -------
+    phi, dphi, ddphi : numpy.ndarray
+        Shape and its first and second derivatives with respect to ``xi``
+        (divide by ``L`` resp. ``L**2`` for x derivatives). Normalised so that
+        ``integral_0^1 phi**2 dxi = 1`` and ``phi(1) > 0``.
+    """
+    _check_ends(ends)
+    k = _check_count("k", k, 1)
+    xi = np.asarray(xi, dtype=float)
+    s = _bending_scale(ends, k)
+    return tuple(s * f for f in _raw_shape(ends, _root(ends, k), xi))
+
+
+def _axial_wavenumber(ends: str, k: int) -> float:
+    return k * math.pi if ends == "free-free" else (k - 0.5) * math.pi
+
+
+def _axial_shape(ends: str, k: int, xi: np.ndarray):
+    lam = _axial_wavenumber(ends, k)
+    c = math.sqrt(2.0)
+    if ends == "free-free":  # cos(k pi xi), tip value (-1)^k
+        c *= (-1.0) ** k
+        return c * np.cos(lam * xi), -c * lam * np.sin(lam * xi), -c * lam**2 * np.cos(lam * xi)
+    c *= (-1.0) ** (k + 1)  # sin((k - 1/2) pi xi), tip value (-1)^(k+1)
+    return c * np.sin(lam * xi), c * lam * np.cos(lam * xi), -c * lam**2 * np.sin(lam * xi)
+
+
+def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=("y",),
+              n_modes=4, axial_modes=0, points=None, n_quad=None) -> ModalBody:
+    """A uniform Euler-Bernoulli beam on the body x axis, with analytic modes.
+
+    Parameters
+    ----------
+    name : str
+        Body name.
+    length, E, rho, A : float
+        Length L (m), Young's modulus (Pa), density (kg/m^3), section area (m^2).
+    Iy, Iz : float
+        Second moments of area ``Iy = int z^2 dA`` and ``Iz = int y^2 dA``
+        (m^4); ``Iz`` defaults to ``Iy``. Bending in y uses ``E Iz``, in z ``E Iy``.
+    ends : {"clamped-free", "free-free", "pinned-free"}
+        End conditions (clamped / pinned at x = 0). Rigid modes are excluded.
+        Axially, "pinned-free" is treated like "clamped-free".
+    planes : sequence of {"y", "z"}
+        Bending displacement directions.
+    n_modes : int
+        Bending modes per plane.
+    axial_modes : int
+        Number of axial (x displacement) modes.
+    points : dict of str to float, optional
+        Extra material points ``name -> x`` with x in [0, L]; "root", "mid"
+        and "tip" (x = 0, L/2, L) are always present.
+    n_quad : int, optional
+        Total number of Gauss-Legendre nodes (segments of at most 16 points).
+        The default resolves all modal integrals to about 1e-13.
+
+    Returns
+    -------
+    ModalBody
+        Modes sorted by frequency (ties: y, z, axial), each scaled to modal
+        mass ``rho A L`` with positive tip displacement.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name: must be a non-empty string, got {name!r}")
+    L = _check_positive("length", length)
+    E = _check_positive("E", E)
+    rho = _check_positive("rho", rho)
+    A = _check_positive("A", A)
+    Iy = _check_positive("Iy", Iy)
+    Iz = Iy if Iz is None else _check_positive("Iz", Iz)
+    _check_ends(ends)
+    if isinstance(planes, str):
+        planes = (planes,)
+    try:
+        planes = tuple(planes)
+    except TypeError:
+        raise ValueError(f"planes: must be a sequence of 'y' and/or 'z', got {planes!r}") from None
+    for p in planes:
+        if p not in _PLANES:
+            raise ValueError(f"planes: entries must be 'y' or 'z', got {p!r} in {planes!r}")
+    if len(set(planes)) != len(planes):
+        raise ValueError(f"planes: entries must not repeat, got {planes!r}")
+    n_modes = _check_count("n_modes", n_modes)
+    axial_modes = _check_count("axial_modes", axial_modes)
+    planes = tuple(p for p in _PLANES if p in planes)
+    if n_modes * len(planes) + axial_modes < 1:
+        raise ValueError(f"n_modes, axial_modes: need at least one mode in total, got "
+                         f"n_modes={n_modes} with planes={planes!r} and axial_modes={axial_modes}")
+    extra = {} if points is None else points
+    if not isinstance(extra, dict):
+        raise ValueError(f"points: must be a dict name -> x, got {points!r}")
+    pts = {"root": 0.0, "mid": 0.5 * L, "tip": L}
+    for pname, x in extra.items():
+        if pname in pts:
+            raise ValueError(f"points: name {pname!r} is reserved (root, mid, tip are always defined)")
+        try:
+            xf = float(x)
+        except (TypeError, ValueError):
+            xf = math.nan
+        if not (0.0 <= xf <= L):
+            raise ValueError(f"points: {pname!r} must have x in [0, {L:g}], got {x!r}")
+        pts[pname] = xf
+
+    # mode catalogue: (frequency Hz, family order, k, kind, wavenumber, stiffness EI or EA)
+    cat = []
+    for fam, plane in enumerate(planes):
+        EI = E * (Iz if plane == "y" else Iy)
+        for k in range(1, n_modes + 1):
+            b = _root(ends, k)
+            f = b * b / (2.0 * math.pi * L * L) * math.sqrt(EI / (rho * A))
+            cat.append((f, _PLANES.index(plane), k, plane, b, EI))
+    for k in range(1, axial_modes + 1):
+        lam = _axial_wavenumber(ends, k)
+        cat.append((lam / (2.0 * math.pi * L) * math.sqrt(E / rho), 2, k, "x", lam, E * A))
+    cat.sort(key=lambda c: (c[0], c[1], c[2]))
+    n = len(cat)
+
+    if n_quad is None:
+        sizes = _auto_sizes(max(c[4] for c in cat), max(c[2] for c in cat))
+    else:
+        n_quad = _check_count("n_quad", n_quad, 2)
+        n_seg = math.ceil(n_quad / _N_PER_SEG)
+        sizes = [n_quad // n_seg + (j < n_quad % n_seg) for j in range(n_seg)]
+    xi, w = _unit_rule(sizes)
+    N = xi.size
+    nodes = np.zeros((N, 3))
+    nodes[:, 0] = L * xi
+    mass_form = np.diag(rho * A * L * w)
+
+    xi_pts = np.array([x / L for x in pts.values()])
+    modes = np.zeros((n, N, 3))
+    pmodes = np.zeros((n, xi_pts.size, 3))
+    protat = np.zeros((n, xi_pts.size, 3))
+    strain = np.zeros((n, N))  # d2/dxi2 (bending) or d/dxi (axial) at the nodes
+    for i, (_, _, k, kind, _, _) in enumerate(cat):
+        if kind == "x":
+            phi, dphi, _ = _axial_shape(ends, k, xi)
+            strain[i] = dphi
+            modes[i, :, 0] = phi
+            pmodes[i, :, 0] = _axial_shape(ends, k, xi_pts)[0]
+            continue
+        phi, _, ddphi = beam_shape(ends, k, xi)
+        strain[i] = ddphi
+        pphi, pdphi, _ = beam_shape(ends, k, xi_pts)
+        if kind == "y":
+            modes[i, :, 1] = phi
+            pmodes[i, :, 1] = pphi
+            protat[i, :, 2] = pdphi / L
+        else:
+            modes[i, :, 2] = phi
+            pmodes[i, :, 2] = pphi
+            protat[i, :, 1] = -pdphi / L
+
+    stiffness = np.zeros((n, n))
+    for kind in ("y", "z", "x"):
+        idx = [i for i, c in enumerate(cat) if c[3] == kind]
+        if not idx:
+            continue
+        coef = cat[idx[0]][5] / (L**3 if kind != "x" else L)
+        G = strain[idx]
+        stiffness[np.ix_(idx, idx)] = coef * (G * w) @ G.T
+    stiffness = 0.5 * (stiffness + stiffness.T)
+
+    material_points = {
+        pname: MaterialPoint(position=np.array([L * xi_pts[j], 0.0, 0.0]),
+                             modes=pmodes[:, j, :].copy(), rotations=protat[:, j, :].copy())
+        for j, pname in enumerate(pts)
+    }
+    n_b = n_modes * len(planes)
+    body = ModalBody(
+        name=name,
+        nodes=nodes,
+        mass_form=mass_form,
+        modes=modes,
+        stiffness=stiffness,
+        central_inertia=rho * L * np.diag([Iy + Iz, Iy, Iz]),
+        points=material_points,
+        frequencies_hz=np.array([c[0] for c in cat]),
+        source=(f"analytic Euler-Bernoulli beam, {ends}, L={L:g} m, "
+                f"{n_b} bending ({'+'.join(planes) or 'none'}) + {axial_modes} axial modes, {N} Gauss nodes"),
+    )
+    body.check()
+    return body

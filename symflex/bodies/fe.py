@@ -1,0 +1,287 @@
+"""Flexible bodies from finite-element mass and stiffness matrices.
+
+Nodes are numbered 0..N-1 and carry the same DOF list, in order, from
+``x, y, z, rx, ry, rz`` (``"xyz"`` for solids, ``"xyzrxryrz"`` for 3-D beams
+and shells, ``"xyrz"`` for planar frames); DOF ``p * nd + d`` is DOF d of
+node p. The body is reduced free-free (rigid-body modes and mechanisms
+removed) or clamped at whole nodes.
+
+The floating-frame inertia invariants need a scalar nodal mass form. It is
+built from the translational blocks of M, averaged over the translational
+directions D present::
+
+    mass_form[p, q] = (1 / |D|) sum_{d in D} M[(p, d), (q, d)]
+
+This is exact when M restricted to the translational DOFs is ``M_s (x) I``
+(solid elements, lumped masses) and a standard approximation otherwise (e.g.
+the different axial and transverse consistent mass of beams); the rotary
+inertia carried by rotational DOFs is ignored in the rigid and coupling
+invariants. The modal mass ``Phi^T M Phi`` (set as ``ModalBody.modal_mass``)
+and modal stiffness ``Phi^T K Phi`` are exact. Modes are normalised to modal
+mass equal to the total mass ``sum_pq mass_form[p, q]``.
+"""
+
+from __future__ import annotations
+
+from numbers import Integral
+from pathlib import Path
+
+import numpy as np
+import scipy.io as sio
+import scipy.sparse as sp
+
+from .base import MaterialPoint, ModalBody
+from .modal import elastic_modes
+
+DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+
+
+def parse_dof_layout(layout):
+    """DOF names of one node from a string (``"xyrz"``) or a sequence of names.
+
+    Parameters
+    ----------
+    layout : str or sequence of str
+
+    Returns
+    -------
+    tuple of str
+        Names among ``x, y, z, rx, ry, rz``, no duplicates, at least one
+        translation.
+    """
+    if isinstance(layout, str):
+        s, tokens, i = layout.strip().lower(), [], 0
+        while i < len(s):
+            if s[i] in " ,;":
+                i += 1
+            elif s[i] == "r" and s[i + 1:i + 2] in ("x", "y", "z"):
+                tokens.append(s[i:i + 2])
+                i += 2
+            elif s[i] in "xyz":
+                tokens.append(s[i])
+                i += 1
+            else:
+                raise ValueError(f"dof_layout: unknown DOF letter {s[i]!r} in {layout!r}; allowed x, y, z, rx, ry, rz")
+    else:
+        tokens = [str(t).strip().lower() for t in layout]
+        for t in tokens:
+            if t not in DOF_NAMES:
+                raise ValueError(f"dof_layout: unknown DOF {t!r} in {list(layout)!r}; allowed x, y, z, rx, ry, rz")
+    if not tokens:
+        raise ValueError(f"dof_layout: empty layout {layout!r}")
+    dup = sorted({t for t in tokens if tokens.count(t) > 1})
+    if dup:
+        raise ValueError(f"dof_layout: repeated DOF {dup} in {layout!r}")
+    if not any(t in ("x", "y", "z") for t in tokens):
+        raise ValueError(f"dof_layout: {layout!r} has no translational DOF (x, y or z)")
+    return tuple(tokens)
+
+
+def _matrix(A, name, ndof, expect):
+    if sp.issparse(A):
+        A = sp.csr_matrix(A, dtype=float)
+    else:
+        A = np.asarray(A, dtype=float)
+    if A.shape != (ndof, ndof):
+        shape = "x".join(map(str, A.shape)) if A.ndim else "a scalar"
+        raise ValueError(f"{name}: expected {ndof}x{ndof} {expect}, got {shape}")
+    return A
+
+
+def _node_arg(ref, n, what):
+    if isinstance(ref, bool) or not isinstance(ref, Integral):
+        raise ValueError(f"{what}: node must be an integer index, got {ref!r}")
+    if not 0 <= int(ref) < n:
+        raise ValueError(f"{what}: node {int(ref)} out of range 0..{n - 1}")
+    return int(ref)
+
+
+def fe_body(name, *, mass, stiffness, nodes, dof_layout, n_modes, clamped_nodes=(), points=None,
+            rigid_tol=1e-8, source="finite elements"):
+    """A flexible body from assembled finite-element matrices.
+
+    Parameters
+    ----------
+    name : str
+        Body name.
+    mass, stiffness : (ndof, ndof) array_like or scipy.sparse matrix
+        Symmetric mass (positive semi-definite) and stiffness, ``ndof = N nd``.
+    nodes : (N, 3) or (N, 2) array_like
+        Node positions in the body frame, m.
+    dof_layout : str or sequence of str
+        DOFs of every node in order, e.g. ``"xyz"``, ``"xyzrxryrz"``, ``"xyrz"``.
+    n_modes : int or None
+        Number of elastic modes kept (the lowest); None keeps all.
+    clamped_nodes : sequence of int
+        Nodes whose DOFs are all fixed; empty for a free-free body.
+    points : dict, optional
+        Material point name -> node index; only these points are created.
+    rigid_tol : float
+        Zero-frequency tolerance passed to :func:`elastic_modes`.
+    source : str
+        Description stored in ``ModalBody.source``.
+
+    Returns
+    -------
+    ModalBody
+        With the averaged translational mass form (module docstring), exact
+        ``modal_mass`` and ``stiffness``, translational mode components at the
+        nodes and point rotations from the rx, ry, rz DOFs (zeros if absent).
+    """
+    layout = parse_dof_layout(dof_layout)
+    r = np.asarray(nodes, dtype=float)
+    if r.ndim != 2 or r.shape[1] not in (2, 3) or r.shape[0] == 0:
+        raise ValueError(f"nodes: expected an (N, 3) or (N, 2) array, got shape {r.shape}")
+    if not np.all(np.isfinite(r)):
+        raise ValueError("nodes: contains non-finite coordinates")
+    r = np.column_stack([r, np.zeros(len(r))]) if r.shape[1] == 2 else r.copy()
+    N, nd = len(r), len(layout)
+    ndof = N * nd
+    M = _matrix(mass, "M", ndof, f"({N} nodes x {nd} DOFs {''.join(layout)!r})")
+    K = _matrix(stiffness, "K", ndof, "to match M")
+    clamped = sorted({_node_arg(p, N, "clamped_nodes") for p in clamped_nodes})
+    pts = {}
+    for pname, p in (points or {}).items():
+        if not isinstance(pname, str) or not pname:
+            raise ValueError(f"points: names must be non-empty strings, got {pname!r}")
+        pts[pname] = _node_arg(p, N, f"points[{pname!r}]")
+    trans = [(a, layout.index(c)) for a, c in enumerate("xyz") if c in layout]
+    rots = [(a, layout.index(c)) for a, c in enumerate(("rx", "ry", "rz")) if c in layout]
+    base = np.arange(N) * nd
+    mass_form = np.zeros((N, N))
+    for _, d in trans:
+        blk = M[base + d][:, base + d]
+        mass_form += blk.toarray() if sp.issparse(blk) else blk
+    mass_form /= len(trans)
+    mass_form = 0.5 * (mass_form + mass_form.T)
+    total = float(mass_form.sum())
+    if not total > 0.0:
+        raise ValueError(f"M: the translational DOFs carry no positive total mass (got {total:.6g})")
+    fixed = [p * nd + d for p in clamped for d in range(nd)]
+    try:
+        freqs, Phi = elastic_modes(M, K, n_modes=n_modes, fixed_dofs=fixed, rigid_tol=rigid_tol, total_mass=total)
+    except ValueError as exc:
+        raise ValueError(f"body {name!r}: {exc}") from exc
+    n = Phi.shape[1]
+    P = Phi.T.reshape(n, N, nd)
+    modes, rot = np.zeros((n, N, 3)), np.zeros((n, N, 3))
+    for a, d in trans:
+        modes[:, :, a] = P[:, :, d]
+    for a, d in rots:
+        rot[:, :, a] = P[:, :, d]
+    Mq, Kq = Phi.T @ (M @ Phi), Phi.T @ (K @ Phi)
+    material = {pname: MaterialPoint(position=r[p].copy(), modes=modes[:, p, :].copy(), rotations=rot[:, p, :].copy())
+                for pname, p in pts.items()}
+    body = ModalBody(name=name, nodes=r, mass_form=mass_form, modes=modes, stiffness=0.5 * (Kq + Kq.T),
+                     modal_mass=0.5 * (Mq + Mq.T), points=material, frequencies_hz=freqs,
+                     source=f"{source}: {N} nodes x {''.join(layout)}, "
+                            + (f"clamped at nodes {clamped}" if clamped else "free-free"))
+    body.check()
+    return body
+
+
+def _layout_from_array(a, n_nodes, ndof):
+    """DOF layout from an npz ``dofs`` entry (string, token list or per-node strings)."""
+    a = np.asarray(a)
+    if a.dtype.kind not in "US":
+        raise ValueError(f"dofs: expected strings, got an array of dtype {a.dtype}")
+    a = a.astype(str)
+    if a.ndim == 0:
+        return parse_dof_layout(str(a))
+    a = a.ravel()
+    if a.size == n_nodes and n_nodes * len(parse_dof_layout(str(a[0]))) == ndof:
+        if np.any(a != a[0]):
+            raise ValueError("dofs: every node must have the same DOF layout")
+        return parse_dof_layout(str(a[0]))
+    return parse_dof_layout(list(a))
+
+
+def _default_layout(ndof, n_nodes):
+    per = ndof // n_nodes if n_nodes else 0
+    if ndof % max(n_nodes, 1) == 0 and per in (3, 6):
+        return ("x", "y", "z") if per == 3 else DOF_NAMES
+    raise ValueError(f"dofs: not given and cannot be inferred from {ndof} DOFs on {n_nodes} nodes "
+                     "(3 per node is read as 'xyz', 6 as 'xyzrxryrz'); pass dof_layout")
+
+
+def _read_nodes(path):
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npy":
+            r = np.load(path, allow_pickle=False)
+        elif suffix in (".txt", ".csv", ".dat"):
+            delim = "," if suffix == ".csv" else None
+            try:
+                r = np.loadtxt(path, delimiter=delim, ndmin=2)
+            except ValueError:  # one header line
+                r = np.loadtxt(path, delimiter=delim, ndmin=2, skiprows=1)
+        else:
+            raise ValueError(f"{path}: node file must be .npy, .txt, .csv or .dat")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read node coordinates ({exc})") from exc
+    return np.asarray(r, dtype=float)
+
+
+def _read_mtx(path, name):
+    try:
+        A = sio.mmread(str(path))
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{name} ({path}): cannot read Matrix Market file ({exc})") from exc
+    return sp.csr_matrix(A) if sp.issparse(A) else np.asarray(A, dtype=float)
+
+
+def load_fe(*paths, dof_layout=None):
+    """Read finite-element matrices and node coordinates from files.
+
+    Parameters
+    ----------
+    *paths : str or Path
+        Either one ``.npz`` holding arrays ``M``, ``K``, ``nodes`` (N x 3 or
+        N x 2) and optionally ``dofs`` (a layout string such as ``"xyrz"``, an
+        array of DOF names, or one layout string per node), or three paths:
+        Matrix Market files of M and K and a node file (``.npy``, or text
+        ``.txt``/``.dat``/``.csv`` with one node per row and an optional header).
+    dof_layout : str or sequence of str, optional
+        Overrides or supplies the layout. Without one, 3 DOFs per node are read
+        as ``"xyz"`` and 6 as ``"xyzrxryrz"`` (a planar ``"xyrz"`` frame must
+        say so).
+
+    Returns
+    -------
+    dict
+        Keys ``mass``, ``stiffness``, ``nodes``, ``dof_layout``, ``source``,
+        ready for ``fe_body(name, **load_fe(...), n_modes=...)``.
+    """
+    if len(paths) == 1 and isinstance(paths[0], (list, tuple)):
+        paths = tuple(paths[0])
+    paths = [Path(p) for p in paths]
+    layout = None
+    if len(paths) == 1:
+        path = paths[0]
+        if path.suffix.lower() != ".npz":
+            raise ValueError(f"{path}: a single FE file must be .npz")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{path}: cannot read .npz ({exc})") from exc
+        for key in ("M", "K", "nodes"):
+            if key not in data:
+                raise ValueError(f"{path}: missing array {key!r} (found {sorted(data)})")
+        M, K, r = data["M"], data["K"], np.asarray(data["nodes"], dtype=float)
+        if "dofs" in data and dof_layout is None:
+            layout = _layout_from_array(data["dofs"], len(r), np.shape(M)[0] if len(np.shape(M)) == 2 else -1)
+        source = f"finite elements from {path.name}"
+    elif len(paths) == 3:
+        M, K = _read_mtx(paths[0], "M"), _read_mtx(paths[1], "K")
+        r = _read_nodes(paths[2])
+        source = f"finite elements from {paths[0].name}, {paths[1].name}, {paths[2].name}"
+    else:
+        raise ValueError(f"load_fe: expected one .npz path or (M.mtx, K.mtx, nodes) paths, got {len(paths)} paths")
+    if r.ndim != 2:
+        raise ValueError(f"nodes: expected an (N, 3) or (N, 2) array, got shape {r.shape}")
+    if dof_layout is not None:
+        layout = parse_dof_layout(dof_layout)
+    elif layout is None:
+        layout = _default_layout(np.shape(M)[0] if len(np.shape(M)) == 2 else -1, len(r))
+    return {"mass": M, "stiffness": K, "nodes": r, "dof_layout": "".join(layout), "source": source}

@@ -1,0 +1,165 @@
+"""C code generation, rendering and compilation.
+
+``generate`` writes a self-contained C project into a directory: CasADi's C
+for every model function (with the Jacobians IDAS and CVODES ask for), a
+header and a thin wrapper rendered from ``templates/``, a Makefile and a
+``manifest.json`` that records the layout and the content hash. ``compile``
+builds the shared library with the strict flags the C must pass. Every file
+is written to a temporary name and renamed, so nothing is left half-written.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import jinja2
+
+from .model import CasadiModel
+from .resources import templates_dir
+
+log = logging.getLogger(__name__)
+
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
+# generated file -> template (None: written by CasADi)
+TEMPLATES = {"{name}_model.h": "model.h.j2", "{name}_model.c": "model.c.j2", "Makefile": "Makefile.j2"}
+# functions whose Jacobian the integrators need
+JACOBIANS = ("dae", "ode")
+
+
+class BuildError(RuntimeError):
+    """The C compiler failed; the message carries its output."""
+
+
+@dataclass(frozen=True)
+class CodeBundle:
+    directory: Path
+    name: str
+    sources: tuple
+    manifest: dict
+
+    @property
+    def library(self) -> Path:
+        return self.directory / f"lib{self.name}.so"
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode() if isinstance(data, str) else data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+_DEF = re.compile(r"^((?:static |CASADI_SYMBOL_EXPORT )[^;(=]*\b\w+)\(([^)]*)\) \{$")
+
+
+def mark_unused_parameters(src: str) -> str:
+    """Add ``(void)arg;`` to each function CasADi emits (it leaves some unused; -Wextra rejects that)."""
+    out = []
+    for line in src.splitlines():
+        m = _DEF.match(line)
+        if m and m.group(2).strip() not in ("", "void"):
+            names = [re.findall(r"(\w+)\s*$", a.strip())[0] for a in m.group(2).split(",")]
+            line = line + " " + " ".join(f"(void){nm};" for nm in names)
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def _env() -> jinja2.Environment:
+    return jinja2.Environment(loader=jinja2.FunctionLoader(_template_source), undefined=jinja2.StrictUndefined,
+                              keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True)
+
+
+def _template_source(name: str):
+    return (templates_dir() / name).read_text(encoding="utf-8")
+
+
+def template_digest() -> str:
+    import hashlib
+    h = hashlib.sha256()
+    for tpl in sorted(set(TEMPLATES.values()) | {"equations.tex.j2"}):
+        h.update(tpl.encode())
+        h.update(_template_source(tpl).encode())
+    return h.hexdigest()
+
+
+def function_table(model: CasadiModel) -> list[dict]:
+    """One row per exported function: C name, inputs and outputs with sizes."""
+    rows = []
+    for key in sorted(model.functions):
+        f = model.functions[key]
+        rows.append({"key": key, "c_name": f.name(),
+                     "inputs": [{"name": f.name_in(i), "size": int(f.numel_in(i))} for i in range(f.n_in())],
+                     "outputs": [{"name": f.name_out(i), "size": int(f.numel_out(i))} for i in range(f.n_out())],
+                     "sz_arg": max(1, int(f.sz_arg())), "sz_res": max(1, int(f.sz_res())),
+                     "sz_iw": max(1, int(f.sz_iw())), "sz_w": max(1, int(f.sz_w())),
+                     "instructions": int(f.n_instructions())})
+    return rows
+
+
+def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeBundle:
+    """Write the C project of ``model`` into ``directory`` (created if needed)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    name = model.name
+    cname = f"{name}.c"
+    with tempfile.TemporaryDirectory(dir=directory, prefix=".gen.") as tmp:
+        cg = ca.CodeGenerator(cname, {"with_header": True})
+        for key in sorted(model.functions):
+            f = model.functions[key]
+            cg.add(f)
+            if key in JACOBIANS:
+                cg.add(f.jacobian())
+        cg.generate(tmp + os.sep)
+        c_src = mark_unused_parameters(Path(tmp, cname).read_text())
+        h_src = Path(tmp, f"{name}.h").read_text()
+    write_atomic(directory / cname, c_src)
+    write_atomic(directory / f"{name}.h", h_src)
+    table = function_table(model)
+    ctx = {"name": name, "NAME": name.upper(), "layout": model.layout.to_dict(), "functions": table,
+           "cflags": " ".join(CFLAGS), "opt": manifest.get("opt_level", "-O2"),
+           "sources": [cname, f"{name}_model.c"]}
+    env = _env()
+    files = [cname, f"{name}.h"]
+    for out, tpl in TEMPLATES.items():
+        fn = out.format(name=name)
+        write_atomic(directory / fn, env.get_template(tpl).render(**ctx))
+        files.append(fn)
+    full_manifest = dict(manifest, name=name, layout=model.layout.to_dict(), functions=table,
+                         files=sorted(files), c_bytes=len(c_src))
+    write_atomic(directory / "manifest.json", json.dumps(full_manifest, indent=2, sort_keys=True) + "\n")
+    return CodeBundle(directory, name, tuple(sorted(files)), full_manifest)
+
+
+def compile_bundle(bundle: CodeBundle, opt: str = "-O2", cc: str | None = None) -> Path:
+    """Compile the bundle into ``lib<name>.so`` with the strict flags; returns its path."""
+    cc = cc or os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    if not cc:
+        raise BuildError("no C compiler found (install gcc, or set CC)")
+    d = bundle.directory
+    srcs = [str(d / f"{bundle.name}.c"), str(d / f"{bundle.name}_model.c")]
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=f".lib{bundle.name}.", suffix=".so")
+    os.close(fd)
+    cmd = [cc, *CFLAGS, opt, "-fPIC", "-shared", "-I", str(d), *srcs, "-o", tmp, "-lm"]
+    log.info("compiling %s", " ".join(cmd))
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        os.unlink(tmp)
+        raise BuildError(f"C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
+    os.replace(tmp, bundle.library)
+    return bundle.library

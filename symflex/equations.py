@@ -1,0 +1,215 @@
+"""Symbolic equations of motion of one flexible body (THEORY.md section 3).
+
+The derivation works at the level of the invariants: T of eq. (2.18) is
+written with one symbol per invariant entry (or 0 where the frame choice, the
+planar restriction or the body's own zero pattern makes it vanish), and the
+Boltzmann-Hamel equations are obtained by differentiating T::
+
+    translation  dP/dt + omega x P          = F
+    rotation     dH/dt + omega x H + v x P  = tau
+    modes        d/dt dT/detadot - dT/deta + K eta = Q
+
+With w = (v, omega, etadot), P, H and dT/detadot are linear in w; their
+Jacobian is the mass matrix and d/dt of them is M wdot plus their eta-rate
+terms. Moving everything that does not multiply wdot to the right gives
+``mass_matrix * wdot = forcing``. Expression size grows with the number of
+modes (n^2 terms from J2 and G), never with expanded shape-function products.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+
+from .layout import SYM_PAIRS, Structure, forced_value, invariant_entries
+
+log = logging.getLogger(__name__)
+
+@dataclass(frozen=True)
+class SymbolicInvariants:
+    """Invariants as sympy objects, and the free parameter symbols in order."""
+
+    m: sp.Expr
+    c0: sp.Matrix
+    S: sp.Matrix
+    J0: sp.Matrix
+    J1: list
+    J2: dict
+    alpha: sp.Matrix
+    G: dict
+    Me: sp.Matrix
+    K: sp.Matrix
+    params: tuple  # (name, Symbol) pairs actually free
+
+
+def symbolic_invariants(structure: Structure) -> SymbolicInvariants:
+    n = structure.n_modes
+    vals, params = {}, []
+    for name, group, idx in invariant_entries(n):
+        forced = forced_value(structure, name, group, idx)
+        if forced is None:
+            s = sp.Symbol(name, real=True)
+            params.append((name, s))
+            vals[(group, idx)] = s
+        else:
+            vals[(group, idx)] = sp.Integer(forced)
+
+    def symt(group, pre=()):
+        M = sp.zeros(3, 3)
+        for a, b in SYM_PAIRS:
+            M[a, b] = M[b, a] = vals[(group, pre + (a, b))]
+        return M
+
+    c0 = sp.Matrix([vals[("c0", (a,))] for a in range(3)])
+    S = sp.Matrix(3, n, lambda a, i: vals[("S", (a, i))])
+    alpha = sp.Matrix(3, n, lambda a, i: vals[("alpha", (a, i))])
+    J1 = [symt("J1", (i,)) for i in range(n)]
+    J2 = {(i, j): symt("J2", (min(i, j), max(i, j))) for i in range(n) for j in range(n)}
+    G = {}
+    for i, j in itertools.product(range(n), repeat=2):
+        if i < j:
+            G[(i, j)] = sp.Matrix([vals[("G", (i, j, a))] for a in range(3)])
+        elif i > j:
+            G[(i, j)] = -G[(j, i)] if (j, i) in G else -sp.Matrix([vals[("G", (j, i, a))] for a in range(3)])
+        else:
+            G[(i, j)] = sp.zeros(3, 1)
+    Me = sp.Matrix(n, n, lambda i, j: vals[("Me", (min(i, j), max(i, j)))])
+    K = sp.Matrix(n, n, lambda i, j: vals[("K", (min(i, j), max(i, j)))])
+    return SymbolicInvariants(vals[("m", ())], c0, S, symt("J0"), J1, J2, alpha, G, Me, K, tuple(params))
+
+
+# ---------------------------------------------------------------------------
+# the derivation
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BodyEquations:
+    """Simplified equations of one body: ``mass_matrix * wdot = forcing``.
+
+    Attributes
+    ----------
+    structure : what the equations were derived for.
+    velocities : the kept generalized velocities w (subset of v, omega, etadot).
+    eta : modal coordinates.
+    loads : symbols of the applied loads (F, tau, Q) in the kept rows.
+    mass_matrix, forcing : the equations.
+    kinetic_energy, strain_energy : T and U.
+    linear_momentum, angular_momentum : P and H about the origin, B components.
+    constraint : Tisserand h restricted to its axes (empty matrix otherwise),
+        with ``constraint_jacobian`` = dh/detadot and ``constraint_bias`` =
+        (dh/deta) etadot, so that dh/dt = jacobian * etaddot + bias.
+    invariants : the symbolic invariants.
+    counts : operation counts per block.
+    """
+
+    structure: Structure
+    velocities: tuple
+    eta: tuple
+    v: sp.Matrix
+    omega: sp.Matrix
+    etadot: sp.Matrix
+    loads: tuple
+    mass_matrix: sp.Matrix
+    forcing: sp.Matrix
+    kinetic_energy: sp.Expr
+    strain_energy: sp.Expr
+    linear_momentum: sp.Matrix
+    angular_momentum: sp.Matrix
+    constraint: sp.Matrix
+    constraint_jacobian: sp.Matrix
+    constraint_bias: sp.Matrix
+    invariants: SymbolicInvariants
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def params(self) -> tuple:
+        return self.invariants.params
+
+
+def _cross(a: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
+    return sp.Matrix([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def derive(structure: Structure) -> BodyEquations:
+    """Derive the body's equations from T (2.18) and U (2.27)."""
+    n = structure.n_modes
+    inv = symbolic_invariants(structure)
+    r = dict(real=True)
+    vfull = sp.Matrix(sp.symbols("v_x v_y v_z", **r))
+    wfull = sp.Matrix(sp.symbols("omega_x omega_y omega_z", **r))
+    eta = sp.Matrix([sp.Symbol(f"eta_{i+1}", **r) for i in range(n)])
+    etad = sp.Matrix([sp.Symbol(f"etadot_{i+1}", **r) for i in range(n)])
+    if structure.planar:
+        v = sp.Matrix([vfull[0], vfull[1], 0])
+        om = sp.Matrix([0, 0, wfull[2]])
+        kept_v, kept_w = (0, 1), (2,)
+    else:
+        v, om = vfull, wfull
+        kept_v, kept_w = (0, 1, 2), (0, 1, 2)
+
+    c = inv.c0 + inv.S * eta
+    J = inv.J0 + sum((inv.J1[i] * eta[i] for i in range(n)), sp.zeros(3, 3))
+    J += sum((inv.J2[(i, j)] * eta[i] * eta[j] for i in range(n) for j in range(n)), sp.zeros(3, 3))
+    Gam = sp.Matrix.hstack(*[inv.alpha[:, k] + sum((inv.G[(mm, k)] * eta[mm] for mm in range(n)), sp.zeros(3, 1))
+                             for k in range(n)]) if n else sp.zeros(3, 0)
+
+    P = inv.m * v + _cross(om, c) + inv.S * etad
+    H = _cross(c, v) + J * om + Gam * etad
+    p_eta = inv.S.T * v + Gam.T * om + inv.Me * etad
+    T = (v.dot(P) + om.dot(H) + etad.dot(p_eta)) / 2  # T = 1/2 w . dT/dw, T quadratic in w
+    U = (eta.T * inv.K * eta)[0, 0] / 2 if n else sp.Integer(0)
+
+    w_syms = [vfull[a] for a in kept_v] + [wfull[a] for a in kept_w] + list(etad)
+    mom = sp.Matrix([P[a] for a in kept_v] + [H[a] for a in kept_w] + list(p_eta))
+    M = mom.jacobian(w_syms)
+    eta_rate = mom.jacobian(list(eta)) * etad if n else sp.zeros(len(w_syms), 1)
+
+    F = sp.Matrix(sp.symbols("F_x F_y F_z", **r))
+    tau = sp.Matrix(sp.symbols("tau_x tau_y tau_z", **r))
+    Q = sp.Matrix([sp.Symbol(f"Q_{i+1}", **r) for i in range(n)])
+    ft = F - _cross(om, P)
+    fr = tau - _cross(om, H) - _cross(v, P)
+    dTdeta = sp.Matrix([sp.diff(T, e) for e in eta])
+    fe = Q - inv.K * eta + dTdeta if n else sp.zeros(0, 1)
+    f = sp.Matrix([ft[a] for a in kept_v] + [fr[a] for a in kept_w] + list(fe)) - eta_rate
+    M = M.applyfunc(sp.expand)
+    f = f.applyfunc(lambda e: sp.collect(sp.expand(e), list(eta) + list(etad), evaluate=True))
+    loads = tuple([F[a] for a in kept_v] + [tau[a] for a in kept_w] + list(Q))
+
+    ax = structure.constraint_axes
+    if ax:
+        h = sp.Matrix([(Gam * etad)[a] for a in ax])
+        Bh = h.jacobian(list(etad))
+        bias = h.jacobian(list(eta)) * etad
+    else:
+        h, Bh, bias = sp.zeros(0, 1), sp.zeros(0, n), sp.zeros(0, 1)
+
+    eqs = BodyEquations(structure, tuple(w_syms), tuple(eta), vfull, wfull, etad, loads, M, f, T, U, P, H,
+                        h, Bh, bias, inv)
+    object.__setattr__(eqs, "counts", count_operations(eqs))
+    return eqs
+
+
+def count_operations(eqs: BodyEquations) -> dict:
+    """Operation and term counts of the blocks of the equations."""
+    nr = len(eqs.velocities) - len(eqs.eta)
+
+    def ops(m):
+        return int(sum(sp.count_ops(e) for e in m))
+
+    def terms(m):
+        return int(sum(len(sp.Add.make_args(e)) for e in m if e != 0))
+
+    M, f = eqs.mass_matrix, eqs.forcing
+    return {
+        "mass_matrix_ops": ops(M), "mass_matrix_terms": terms(M),
+        "mass_matrix_nonzeros": int(sum(1 for e in M if e != 0)),
+        "forcing_ops": ops(f), "forcing_terms": terms(f),
+        "rigid_rows_ops": ops(f[:nr, :]), "modal_rows_ops": ops(f[nr:, :]),
+        "constraint_ops": ops(eqs.constraint_jacobian) + ops(eqs.constraint_bias),
+        "total_ops": ops(M) + ops(f) + ops(eqs.constraint_jacobian) + ops(eqs.constraint_bias),
+        "parameters": len(eqs.params),
+    }

@@ -1,0 +1,142 @@
+"""Inertia invariants of a flexible body (THEORY.md section 2).
+
+Every invariant is a bilinear form of fields over the body's nodes under its
+mass form (see :mod:`symflex.bodies.base`), so the same code serves point
+masses, quadrature rules and consistent finite-element mass matrices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .bodies.base import ModalBody
+
+# Levi-Civita symbol, eps[a, b, c]
+EPS = np.zeros((3, 3, 3))
+EPS[0, 1, 2] = EPS[1, 2, 0] = EPS[2, 0, 1] = 1.0
+EPS[0, 2, 1] = EPS[2, 1, 0] = EPS[1, 0, 2] = -1.0
+
+
+@dataclass(frozen=True)
+class Invariants:
+    """The constants of one body in one choice of shape functions.
+
+    Names follow THEORY.md section 2; ``n`` is the number of modes.
+
+    Attributes
+    ----------
+    mass : m, kg.
+    c0 : (3,) first moment of mass about the frame origin, kg m.
+    S : (3, n) modal first moments, column i = integral(psi_i dm).
+    J0 : (3, 3) inertia tensor about the origin.
+    J1 : (n, 3, 3) first-order inertia variation.
+    J2 : (n, n, 3, 3) second-order inertia variation, symmetric in (i, j).
+    alpha : (3, n) column k = integral(r x psi_k dm).
+    G : (n, n, 3) G[m, k] = integral(psi_m x psi_k dm), G[m, k] = -G[k, m].
+    Me : (n, n) modal mass.
+    K : (n, n) modal stiffness.
+    """
+
+    mass: float
+    c0: np.ndarray
+    S: np.ndarray
+    J0: np.ndarray
+    J1: np.ndarray
+    J2: np.ndarray
+    alpha: np.ndarray
+    G: np.ndarray
+    Me: np.ndarray
+    K: np.ndarray
+
+    @property
+    def n_modes(self) -> int:
+        return int(self.Me.shape[0])
+
+
+def _sym3(a: np.ndarray) -> np.ndarray:
+    return 0.5 * (a + np.swapaxes(a, -1, -2))
+
+
+def compute_invariants(body: ModalBody) -> Invariants:
+    """Invariants of ``body`` by sums over its nodes under its mass form."""
+    body.check()
+    N, n = body.n_nodes, body.n_modes
+    Ms = body.mass_form
+    Ms = Ms.tocsr() if sp.issparse(Ms) else np.asarray(Ms, dtype=float)
+    r = np.asarray(body.nodes, dtype=float)
+    psi = np.asarray(body.modes, dtype=float).transpose(1, 0, 2).reshape(N, 3 * n)  # (N, 3n)
+    ones = np.ones(N)
+    Mr = Ms @ r                       # (N, 3)
+    Mpsi = Ms @ psi                   # (N, 3n)
+    m = float(ones @ (Ms @ ones))
+    c0 = ones @ Mr
+    S = (ones @ Mpsi).reshape(n, 3).T
+    R = r.T @ Mr                                     # R[a, b] = int r_a r_b dm
+    C = (r.T @ Mpsi).reshape(3, n, 3).transpose(1, 0, 2)  # C[i, a, b] = int r_a psi_ib dm
+    D = (psi.T @ Mpsi).reshape(n, 3, n, 3).transpose(0, 2, 1, 3)  # D[i, j, a, b] = int psi_ia psi_jb dm
+    I3 = np.eye(3)
+    J0 = np.trace(R) * I3 - _sym3(R) + np.asarray(body.central_inertia, dtype=float)
+    trC = np.trace(C, axis1=1, axis2=2)
+    J1 = 2.0 * trC[:, None, None] * I3 - C - np.swapaxes(C, 1, 2)
+    trD = np.trace(D, axis1=2, axis2=3)
+    J2 = trD[:, :, None, None] * I3 - 0.5 * (D + np.swapaxes(D, 2, 3))
+    J2 = 0.5 * (J2 + J2.transpose(1, 0, 2, 3))
+    alpha = np.einsum("abc,ibc->ai", EPS, C)
+    G = np.einsum("abc,ijbc->ija", EPS, D)
+    G = 0.5 * (G - G.transpose(1, 0, 2))
+    Me = body.modal_mass if body.modal_mass is not None else trD
+    Me = 0.5 * (Me + Me.T)
+    K = 0.5 * (body.stiffness + body.stiffness.T)
+    inv = Invariants(mass=m, c0=c0, S=S, J0=J0, J1=J1, J2=J2, alpha=alpha, G=G, Me=Me, K=K)
+    check_invariants(inv, body.name)
+    return inv
+
+
+def check_invariants(inv: Invariants, name: str = "body") -> None:
+    """Raise ValueError unless the invariants are physically admissible.
+
+    Checks: m > 0; J0, J1_i, J2_ij, Me, K symmetric; G antisymmetric in its
+    mode indices; Me positive definite; K positive semi-definite; J0 positive
+    semi-definite.
+    """
+    if not inv.mass > 0:
+        raise ValueError(f"{name}: mass must be > 0, got {inv.mass}")
+    scale_J = max(np.abs(inv.J0).max(), 1e-300)
+
+    def sym(a, what, scale):
+        err = np.abs(a - np.swapaxes(a, -1, -2)).max(initial=0.0)
+        if err > 1e-9 * scale:
+            raise ValueError(f"{name}: {what} is not symmetric (max asymmetry {err:.3g})")
+
+    sym(inv.J0, "J0", scale_J)
+    sym(inv.J1, "J1", max(np.abs(inv.J1).max(initial=0.0), 1e-300))
+    sym(inv.J2, "J2", max(np.abs(inv.J2).max(initial=0.0), 1e-300))
+    sym(inv.Me, "modal mass", max(np.abs(inv.Me).max(initial=0.0), 1e-300))
+    sym(inv.K, "modal stiffness", max(np.abs(inv.K).max(initial=0.0), 1e-300))
+    if inv.n_modes:
+        err = np.abs(inv.G + inv.G.transpose(1, 0, 2)).max()
+        if err > 1e-9 * max(np.abs(inv.G).max(), 1e-300):
+            raise ValueError(f"{name}: G is not antisymmetric (max |G_mk + G_km| = {err:.3g})")
+        ev = np.linalg.eigvalsh(inv.Me)
+        if ev.min() <= 1e-12 * ev.max():
+            raise ValueError(f"{name}: modal mass is not positive definite (eigenvalues {ev.min():.3g} .. {ev.max():.3g}); "
+                             "are two modes linearly dependent?")
+        ek = np.linalg.eigvalsh(inv.K)
+        if ek.min() < -1e-9 * max(abs(ek).max(), 1e-300):
+            raise ValueError(f"{name}: modal stiffness is not positive semi-definite (min eigenvalue {ek.min():.3g})")
+    ej = np.linalg.eigvalsh(inv.J0)
+    if ej.min() < -1e-9 * scale_J:
+        raise ValueError(f"{name}: inertia J0 is not positive semi-definite (min eigenvalue {ej.min():.3g})")
+
+
+def kinetic_energy(inv: Invariants, v, omega, eta, etadot) -> float:
+    """T of eq. (2.18) from the invariants (a numeric reference, no sympy)."""
+    v, omega, eta, etadot = (np.asarray(a, dtype=float) for a in (v, omega, eta, etadot))
+    c = inv.c0 + inv.S @ eta
+    J = inv.J0 + np.einsum("i,iab->ab", eta, inv.J1) + np.einsum("i,j,ijab->ab", eta, eta, inv.J2)
+    Gam = inv.alpha + np.einsum("m,mka->ak", eta, inv.G)
+    return float(0.5 * inv.mass * v @ v + v @ np.cross(omega, c) + v @ (inv.S @ etadot)
+                 + 0.5 * omega @ J @ omega + omega @ (Gam @ etadot) + 0.5 * etadot @ inv.Me @ etadot)

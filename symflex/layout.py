@@ -1,0 +1,116 @@
+"""The shape of a body model, without sympy: invariant entries and which vanish.
+
+A :class:`Structure` fixes everything that shapes the generated code (number
+of modes, frame choice, planar restriction, the body's zero pattern); the
+numbers go in a parameter vector whose layout :func:`free_entries` gives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .frames import FRAME_CHOICES
+from .invariants import Invariants
+
+AX = "xyz"
+SYM_PAIRS = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+PLANAR_OUT = {(0, 2), (1, 2)}  # tensor components that vanish for a body in the xy plane
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Everything about a body model that shapes its equations (not its numbers).
+
+    Attributes
+    ----------
+    n_modes : number of modal coordinates.
+    frame : frame choice (see :mod:`symflex.frames`).
+    planar : motion restricted to the xy plane (v_z = omega_x = omega_y = 0).
+    zeros : names of invariant entries that are structurally zero for this body.
+    constraint_axes : axes of the Tisserand condition (empty otherwise).
+    """
+
+    n_modes: int
+    frame: str
+    planar: bool = False
+    zeros: frozenset = frozenset()
+    constraint_axes: tuple = ()
+
+    def key(self) -> dict:
+        return {"n_modes": self.n_modes, "frame": self.frame, "planar": self.planar,
+                "zeros": sorted(self.zeros), "constraint_axes": list(self.constraint_axes)}
+
+
+# ---------------------------------------------------------------------------
+# invariant entries: names, numeric values, symbols
+# ---------------------------------------------------------------------------
+def invariant_entries(n: int) -> list[tuple[str, str, tuple]]:
+    """All scalar invariant entries as (name, group, index) in a fixed order.
+
+    Symmetric tensors list their upper triangle; G lists m < k; Me and K
+    list i <= j. Mode indices in names are 1-based.
+    """
+    out = [("m", "m", ())]
+    out += [(f"c0_{AX[a]}", "c0", (a,)) for a in range(3)]
+    out += [(f"S_{AX[a]}_{i+1}", "S", (a, i)) for i in range(n) for a in range(3)]
+    out += [(f"J0_{AX[a]}{AX[b]}", "J0", (a, b)) for a, b in SYM_PAIRS]
+    out += [(f"J1_{i+1}_{AX[a]}{AX[b]}", "J1", (i, a, b)) for i in range(n) for a, b in SYM_PAIRS]
+    out += [(f"J2_{i+1}_{j+1}_{AX[a]}{AX[b]}", "J2", (i, j, a, b))
+            for i in range(n) for j in range(i, n) for a, b in SYM_PAIRS]
+    out += [(f"alpha_{AX[a]}_{i+1}", "alpha", (a, i)) for i in range(n) for a in range(3)]
+    out += [(f"G_{i+1}_{j+1}_{AX[a]}", "G", (i, j, a)) for i in range(n) for j in range(i + 1, n) for a in range(3)]
+    out += [(f"Me_{i+1}_{j+1}", "Me", (i, j)) for i in range(n) for j in range(i, n)]
+    out += [(f"K_{i+1}_{j+1}", "K", (i, j)) for i in range(n) for j in range(i, n)]
+    return out
+
+
+def numeric_entries(inv: Invariants) -> dict[str, float]:
+    """Invariant entries by name (see :func:`invariant_entries`)."""
+    arrays = {"m": np.array(inv.mass), "c0": inv.c0, "S": inv.S, "J0": inv.J0, "J1": inv.J1,
+              "J2": inv.J2, "alpha": inv.alpha, "G": inv.G, "Me": inv.Me, "K": inv.K}
+    return {name: float(arrays[g][idx]) for name, g, idx in invariant_entries(inv.n_modes)}
+
+
+def zero_pattern(inv: Invariants, rtol: float = 1e-11) -> frozenset:
+    """Entries that vanish for this body, relative to physically scaled references."""
+    m = inv.mass
+    Lref = np.sqrt(max(np.trace(inv.J0), 1e-300) / m)
+    psiref = np.sqrt(max(np.diag(inv.Me).max(initial=0.0), 1e-300) / m)
+    ref = {"m": m, "c0": m * Lref, "S": m * psiref, "J0": m * Lref**2, "J1": m * Lref * psiref,
+           "J2": m * psiref**2, "alpha": m * Lref * psiref, "G": m * psiref**2,
+           "Me": max(np.abs(inv.Me).max(initial=0.0), 1e-300), "K": max(np.abs(inv.K).max(initial=0.0), 1e-300)}
+    vals = numeric_entries(inv)
+    return frozenset(name for name, g, _ in invariant_entries(inv.n_modes) if abs(vals[name]) <= rtol * ref[g])
+
+
+def _forced_value(structure: Structure, name: str, group: str, idx: tuple):
+    """0 or 1 where the frame/planar restriction fixes an entry, else None."""
+    fc = FRAME_CHOICES[structure.frame]
+    if group == "c0" and fc.c0_zero or group == "S" and fc.S_zero or group == "alpha" and fc.alpha_zero:
+        return 0
+    if group == "Me" and fc.unit_modal_mass:
+        return 1 if idx[0] == idx[1] else 0
+    if group == "K" and fc.diagonal_stiffness and idx[0] != idx[1]:
+        return 0
+    if structure.planar:
+        if group in ("c0", "S") and idx[0] == 2:
+            return 0
+        if group in ("alpha", "G") and idx[-1 if group == "G" else 0] != 2:
+            return 0
+        if group in ("J0", "J1", "J2") and idx[-2:] in PLANAR_OUT:
+            return 0
+    if name in structure.zeros:
+        return 0
+    return None
+
+
+def free_entries(structure: Structure) -> list[str]:
+    """Names of the invariant entries that stay symbolic (the parameter layout)."""
+    return [name for name, g, idx in invariant_entries(structure.n_modes)
+            if _forced_value(structure, name, g, idx) is None]
+
+
+def forced_value(structure: Structure, name: str, group: str, idx: tuple):
+    return _forced_value(structure, name, group, idx)

@@ -1,0 +1,396 @@
+"""The system model in CasADi: states, loads, kinematics, outputs.
+
+The per-body sympy equations are lowered to SX with the invariant entries as
+parameters; gravity, applied loads, prescribed frame motion, damping and the
+Tisserand multipliers are added here. The result is a set of named
+``casadi.Function`` objects with one fixed signature each:
+
+===========  ====================================  ===========================
+name         inputs                                 outputs
+===========  ====================================  ===========================
+mass         t, x, p                                M (nw x nw)
+force        t, x, p                                f (nw)
+dae          t, x, z, p, u                          ode, alg, quad, zero
+ode          t, x, z, p, u                          ode, alg, quad, zero
+accel        t, x, p                                z (consistent wdot, lambda)
+constraint   t, x, p                                h, dh/detadot
+outputs      t, x, p                                y
+===========  ====================================  ===========================
+
+``x = (q, w)``; ``z = (wdot, lambda)``; ``dae`` is the semi-explicit index-1
+form for IDAS (``alg = M wdot - f - B^T lambda``); ``ode`` solves it for
+CVODES and explicit Runge-Kutta.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from . import expr as ex
+from .equations import BodyEquations
+from .lower import Lowering
+from .scene import Scene
+
+QUAT_GAIN = 1.0        # 1/s, drift control of the quaternion norm
+BAUMGARTE = 1.0        # 1/s, Tisserand constraint stabilisation
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Names of the entries of x, z, p and y, in order (also written to the manifest)."""
+
+    kind: str          # free3d | planar | prescribed
+    x: tuple
+    z: tuple
+    p: tuple
+    y: tuple
+    n_q: int
+    n_w: int
+    n_modes: int
+    n_lambda: int
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "x": list(self.x), "z": list(self.z), "p": list(self.p), "y": list(self.y),
+                "n_q": self.n_q, "n_w": self.n_w, "n_modes": self.n_modes, "n_lambda": self.n_lambda}
+
+    @staticmethod
+    def from_dict(d: dict) -> "Layout":
+        return Layout(d["kind"], tuple(d["x"]), tuple(d["z"]), tuple(d["p"]), tuple(d["y"]),
+                      d["n_q"], d["n_w"], d["n_modes"], d["n_lambda"])
+
+
+@dataclass(frozen=True)
+class CasadiModel:
+    name: str
+    layout: Layout
+    functions: dict
+
+
+def model_kind(scene: Scene) -> str:
+    if scene.motion.kind == "prescribed":
+        return "prescribed"
+    return "planar" if scene.planar else "free3d"
+
+
+def point_names(scene: Scene) -> list[str]:
+    """Material points the model needs (loads and outputs), sorted."""
+    names = {ld.point for ld in scene.loads if ld.point}
+    for o in scene.outputs:
+        if o.point:
+            names.add(o.point)
+        names.update(o.points)
+    return sorted(names)
+
+
+def parameter_layout(scene: Scene, free_entries: list[str], n: int) -> tuple:
+    names = list(free_entries)
+    for pt in point_names(scene):
+        names += [f"{pt}.r_{a}" for a in "xyz"]
+        names += [f"{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
+        names += [f"{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"]
+    names += [f"param.{k}" for k in scene.parameters]
+    if any(scene.gravity):
+        names += ["g_x", "g_y", "g_z"]
+    if scene.body.damping_ratio > 0:
+        names += [f"C_{i+1}_{j+1}" for i in range(n) for j in range(n)]
+    return tuple(names)
+
+
+def _rodrigues(k, th):
+    K = ca.SX(3, 3)
+    K[0, 1], K[0, 2], K[1, 0], K[1, 2], K[2, 0], K[2, 1] = -k[2], k[1], k[2], -k[0], -k[1], k[0]
+    return ca.SX.eye(3) + ca.sin(th) * K + (1 - ca.cos(th)) * (K @ K)
+
+
+def _quat_matrix(q):
+    qn = q / ca.norm_2(q)
+    w, x, y, z = qn[0], qn[1], qn[2], qn[3]
+    return ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
+def _quat_rate(q, om):
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    Xi = ca.vertcat(ca.horzcat(-x, -y, -z), ca.horzcat(w, -z, y), ca.horzcat(z, w, -x), ca.horzcat(-y, x, w))
+    return 0.5 * (Xi @ om) + QUAT_GAIN * (1 - ca.dot(q, q)) * q
+
+
+def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
+    """Assemble the CasADi functions of a one-body scene from its sympy equations."""
+    st = eqs.structure
+    n = st.n_modes
+    kind = model_kind(scene)
+    free_names = [nm for nm, _ in eqs.params]
+    p_names = parameter_layout(scene, free_names, n)
+    t = ca.SX.sym("t")
+    p = ca.SX.sym("p", len(p_names))
+    P = {nm: p[i] for i, nm in enumerate(p_names)}
+    env = {s: P[nm] for nm, s in eqs.params}
+    pvals = {k: P[f"param.{k}"] for k in scene.parameters}
+    pvals["t"] = t
+
+    eta = ca.SX.sym("eta", n)
+    etad = ca.SX.sym("etadot", n)
+    nr = len(eqs.velocities) - n          # rigid rows kept
+    if kind == "free3d":
+        R, quat = ca.SX.sym("R", 3), ca.SX.sym("quat", 4)
+        v, om = ca.SX.sym("v", 3), ca.SX.sym("omega", 3)
+        A = _quat_matrix(quat)
+        q = ca.vertcat(R, quat, eta)
+        w = ca.vertcat(v, om, etad)
+        qdot = ca.vertcat(A @ v, _quat_rate(quat, om), etad)
+        x_names = [f"R_{a}" for a in "xyz"] + [f"quat_{a}" for a in "wxyz"] + [f"eta_{i+1}" for i in range(n)]
+        x_names += [f"v_{a}" for a in "xyz"] + [f"omega_{a}" for a in "xyz"] + [f"etadot_{i+1}" for i in range(n)]
+        v3, om3 = v, om
+    elif kind == "planar":
+        R2, th = ca.SX.sym("R", 2), ca.SX.sym("theta")
+        v2, omz = ca.SX.sym("v", 2), ca.SX.sym("omega_z")
+        A = _rodrigues(ca.DM([0, 0, 1]), th)
+        R = ca.vertcat(R2, 0)
+        v3, om3 = ca.vertcat(v2, 0), ca.vertcat(0, 0, omz)
+        q = ca.vertcat(R2, th, eta)
+        w = ca.vertcat(v2, omz, etad)
+        qdot = ca.vertcat((A @ v3)[:2], omz, etad)
+        x_names = ["R_x", "R_y", "theta"] + [f"eta_{i+1}" for i in range(n)]
+        x_names += ["v_x", "v_y", "omega_z"] + [f"etadot_{i+1}" for i in range(n)]
+    else:
+        mo = scene.motion
+        R = ca.vertcat(*[ex.to_casadi(e, pvals) for e in mo.position])
+        th = ex.to_casadi(mo.angle, pvals)
+        k = ca.DM(mo.axis)
+        A = _rodrigues(k, th)
+        thd = ca.jacobian(th, t)
+        om3 = k * thd
+        v3 = A.T @ ca.jacobian(R, t)
+        acc_r3 = ca.vertcat(ca.jacobian(v3, t), k * ca.jacobian(thd, t))
+        q, w = eta, etad
+        qdot = etad
+        x_names = [f"eta_{i+1}" for i in range(n)] + [f"etadot_{i+1}" for i in range(n)]
+        if scene.planar:
+            if abs(mo.axis[2]) != 1.0:
+                raise ValueError("motion.axis: a planar scene rotates about z, got " + str(list(mo.axis)))
+            acc_r = acc_r3[[0, 1, 5]]
+        else:
+            acc_r = acc_r3
+    x = ca.vertcat(q, w)
+
+    # values of the sympy symbols
+    for s, val in zip(list(eqs.v) + list(eqs.omega), ca.vertsplit(ca.vertcat(v3, om3))):
+        env[s] = val
+    for s, val in zip(eqs.eta, ca.vertsplit(eta)):
+        env[s] = val
+    for s, val in zip(eqs.etadot, ca.vertsplit(etad)):
+        env[s] = val
+
+    # loads in body components
+    low = Lowering(env)
+    inv = eqs.invariants
+    c_eta = low(inv.c0 + inv.S * sp.Matrix(eqs.eta)) if n else low(inv.c0)
+    S_num = low(inv.S) if n else ca.SX(3, 0)
+    F = ca.SX.zeros(3)
+    tau = ca.SX.zeros(3)
+    Q = ca.SX.zeros(n)
+    g = ca.vertcat(P["g_x"], P["g_y"], P["g_z"]) if any(scene.gravity) else ca.SX.zeros(3)
+    if any(scene.gravity):
+        gB = A.T @ g
+        F += low(inv.m) * gB
+        tau += ca.cross(c_eta, gB)
+        if n:
+            Q += S_num.T @ gB
+
+    def point(pt):
+        r = ca.vertcat(*[P[f"{pt}.r_{a}"] for a in "xyz"])
+        U = ca.reshape(ca.vertcat(*[P[f"{pt}.u{i+1}_{a}"] for i in range(n) for a in "xyz"]), 3, n) if n else ca.SX(3, 0)
+        Th = ca.reshape(ca.vertcat(*[P[f"{pt}.th{i+1}_{a}"] for i in range(n) for a in "xyz"]), 3, n) if n else ca.SX(3, 0)
+        return r, U, Th
+
+    for ld in scene.loads:
+        val = ca.vertcat(*[ex.to_casadi(e, pvals) for e in ld.value])
+        if ld.frame == "inertial":
+            val = A.T @ val
+        if ld.point:
+            r, U, Th = point(ld.point)
+        else:
+            r, U, Th = ca.SX.zeros(3), ca.SX(3, n), ca.SX(3, n)
+        if ld.kind == "force":
+            F += val
+            tau += ca.cross(r + U @ eta, val)
+            if n:
+                Q += U.T @ val
+        else:
+            tau += val
+            if n:
+                Q += Th.T @ val
+    kept_v = (0, 1) if scene.planar else (0, 1, 2)
+    kept_w = (2,) if scene.planar else (0, 1, 2)
+    loads = [F[a] for a in kept_v] + [tau[a] for a in kept_w] + [Q[i] for i in range(n)]
+    for s, val in zip(eqs.loads, loads):
+        low.memo[s] = val
+
+    M_full = low(eqs.mass_matrix)
+    f_full = low(eqs.forcing)
+    if scene.body.damping_ratio > 0:
+        C = ca.reshape(ca.vertcat(*[P[f"C_{i+1}_{j+1}"] for i in range(n) for j in range(n)]), n, n).T
+        f_full[nr:] = f_full[nr:] - C @ etad
+
+    if kind == "prescribed":
+        M = M_full[nr:, nr:]
+        f = f_full[nr:] - M_full[nr:, :nr] @ acc_r
+    else:
+        M, f = M_full, f_full
+    nw = w.numel()
+
+    # Tisserand: h = Gamma(eta) etadot on the constraint axes
+    nl = len(st.constraint_axes)
+    if nl:
+        h = low(eqs.constraint)
+        Bh = low(eqs.constraint_jacobian)
+        bias = low(eqs.constraint_bias)
+        B = ca.horzcat(ca.SX(nl, nw - n), Bh)
+    else:
+        h, Bh, B, bias = ca.SX(0, 1), ca.SX(0, n), ca.SX(0, nw), ca.SX(0, 1)
+    wdot = ca.SX.sym("wdot", nw)
+    lam = ca.SX.sym("lambda", nl)
+    z = ca.vertcat(wdot, lam)
+    alg = ca.vertcat(M @ wdot - f - B.T @ lam, B @ wdot + bias + BAUMGARTE * h)
+    KKT = ca.blockcat([[M, B.T], [B, ca.SX(nl, nl)]])
+    rhs = ca.vertcat(f, -bias - BAUMGARTE * h)
+    sol = ca.solve(KKT, rhs)
+    acc = sol[:nw]
+    z_names = [f"d_{nm}" for nm in x_names[len(x_names) - nw:]] + [f"lambda_{a}" for a in st.constraint_axes]
+
+    u = ca.SX.sym("u", 0)
+    empty = ca.SX(0, 1)
+    dae_io = (["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
+    zsym0 = ca.SX.sym("z", 0)
+    fns = {
+        "mass": ca.Function(f"{name}_mass", [t, x, p], [M], ["t", "x", "p"], ["M"]),
+        "force": ca.Function(f"{name}_force", [t, x, p], [f], ["t", "x", "p"], ["f"]),
+        "dae": ca.Function(f"{name}_dae", [t, x, z, p, u], [ca.vertcat(qdot, wdot), alg, empty, empty], *dae_io),
+        "ode": ca.Function(f"{name}_ode", [t, x, zsym0, p, u], [ca.vertcat(qdot, acc), empty, empty, empty], *dae_io),
+        "accel": ca.Function(f"{name}_accel", [t, x, p], [sol], ["t", "x", "p"], ["z"]),
+    }
+    if nl:
+        fns["constraint"] = ca.Function(f"{name}_constraint", [t, x, p], [h, Bh], ["t", "x", "p"], ["h", "B"])
+
+    # outputs
+    T = low(eqs.kinetic_energy)
+    Uel = low(eqs.strain_energy)
+    Pb = low(eqs.linear_momentum)
+    Hb = low(eqs.angular_momentum)
+    Vg = -low(inv.m) * ca.dot(g, R) - ca.dot(g, A @ c_eta)
+    PN = A @ Pb
+    HN = A @ Hb + ca.cross(R, PN)
+    if kind == "prescribed":
+        reac = M_full[:nr, :nr] @ acc_r + M_full[:nr, nr:] @ acc - f_full[:nr]
+        reac3 = ca.SX.zeros(6)
+        for i, row in enumerate(list(kept_v) + [3 + a for a in kept_w]):
+            reac3[row] = reac[i]
+    ys, y_names = [], []
+    for o in scene.outputs:
+        kd = o.kind
+        if kd == "energy":
+            y = T + Uel + Vg
+        elif kd == "kinetic_energy":
+            y = T
+        elif kd == "strain_energy":
+            y = Uel
+        elif kd == "angular_velocity":
+            y = om3[o.component]
+        elif kd == "linear_momentum":
+            y = PN[o.component]
+        elif kd == "angular_momentum":
+            y = HN[o.component]
+        elif kd in ("deflection", "position"):
+            r, U, _ = point(o.point)
+            y = (U @ eta)[o.component] if kd == "deflection" else (R + A @ (r + U @ eta))[o.component]
+        elif kd == "elongation":
+            (ra, Ua, _), (rb, Ub, _) = point(o.points[0]), point(o.points[1])
+            y = ca.norm_2(rb + Ub @ eta - ra - Ua @ eta) - ca.norm_2(rb - ra)
+        elif kd == "modal":
+            if o.mode > n:
+                raise ValueError(f"outputs.{o.name}.mode: the body has {n} modes, got {o.mode}")
+            y = eta[o.mode - 1]
+        elif kd == "reaction_force":
+            y = reac3[o.component]
+        elif kd == "reaction_torque":
+            y = reac3[3 + o.component]
+        elif kd == "constraint_residual":
+            y = ca.norm_2(h) if nl else ca.SX(0)
+        elif kd == "quaternion_drift":
+            y = ca.norm_2(quat) - 1 if kind == "free3d" else ca.SX(0)
+        else:  # pragma: no cover - validated in scene.py
+            raise ValueError(kd)
+        ys.append(y)
+        y_names.append(o.name)
+    fns["outputs"] = ca.Function(f"{name}_outputs", [t, x, p], [ca.vertcat(*ys) if ys else ca.SX(0, 1)],
+                                 ["t", "x", "p"], ["y"])
+    layout = Layout(kind, tuple(x_names), tuple(z_names), tuple(p_names), tuple(y_names),
+                    q.numel(), nw, n, nl)
+    return CasadiModel(name, layout, fns)
+
+
+def parameter_values(layout: Layout, entries: dict, body, scene: Scene, damping: np.ndarray | None) -> np.ndarray:
+    """The numeric parameter vector in ``layout.p`` order."""
+    vals = []
+    n = layout.n_modes
+    for nm in layout.p:
+        if nm in entries:
+            vals.append(entries[nm])
+        elif nm.startswith("param."):
+            vals.append(scene.parameters[nm[6:]])
+        elif nm in ("g_x", "g_y", "g_z"):
+            vals.append(scene.gravity["xyz".index(nm[2])])
+        elif nm.startswith("C_"):
+            i, j = (int(s) - 1 for s in nm[2:].split("_"))
+            vals.append(float(damping[i, j]))
+        else:
+            pt, what = nm.split(".")
+            mp = body.points[pt]
+            a = "xyz".index(what[-1])
+            if what.startswith("r_"):
+                vals.append(float(mp.position[a]))
+            else:
+                i = int(what.lstrip("uth")[:-2]) - 1
+                arr = mp.modes if what.startswith("u") else mp.rotations
+                vals.append(float(arr[i, a]))
+    return np.array(vals, dtype=float)
+
+
+def modal_damping(Me: np.ndarray, K: np.ndarray, ratio: float) -> np.ndarray:
+    """C = Me Phi diag(2 zeta omega) Phi^T Me for mass-normalised eigenvectors Phi of (K, Me)."""
+    import scipy.linalg as sla
+    w2, Phi = sla.eigh(K, Me)
+    om = np.sqrt(np.clip(w2, 0, None))
+    return Me @ Phi @ np.diag(2 * ratio * om) @ Phi.T @ Me
+
+
+def initial_state(layout: Layout, scene: Scene, n: int, t0: float = 0.0) -> np.ndarray:
+    """x0 from the scene's initial block (before any constraint projection)."""
+    ini = scene.initial
+    eta0 = np.zeros(n)
+    etad0 = np.zeros(n)
+    m_user = len(ini.modes)
+    if m_user > n or len(ini.mode_rates) > n:
+        raise ValueError(f"initial.modes: the body has {n} modes, got {max(m_user, len(ini.mode_rates))} values")
+    eta0[:m_user] = ini.modes
+    etad0[:len(ini.mode_rates)] = ini.mode_rates
+    qw, qx, qy, qz = ini.quaternion
+    A = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+                  [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+                  [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])
+    vB = A.T @ np.array(ini.velocity)
+    om = np.array(ini.angular_velocity)
+    if layout.kind == "free3d":
+        return np.r_[ini.position, ini.quaternion, eta0, vB, om, etad0]
+    if layout.kind == "planar":
+        th = 2 * math.atan2(qz, qw)
+        return np.r_[ini.position[:2], th, eta0, vB[:2], om[2], etad0]
+    return np.r_[eta0, etad0]

@@ -1,0 +1,109 @@
+"""``symflex run``: prepare, build (or reuse), simulate, write results."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .codegen import write_atomic
+from .model import Layout, initial_state
+from .pipeline import Build, Prepared, build, parameter_vector, prepare
+from .scene import Scene
+from .simulate import LoadedModel, Options, SimulationResult, integrate, project_constraint
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RunResult:
+    prepared: Prepared
+    build: Build
+    result: SimulationResult
+    summary: dict
+    files: dict
+
+
+def load_model(b: Build) -> LoadedModel:
+    return LoadedModel(b.library, b.manifest["name"], Layout.from_dict(b.manifest["layout"]))
+
+
+def simulate_scene(prep: Prepared, b: Build, options: Options | None = None, x0=None) -> SimulationResult:
+    sim = prep.scene.simulation
+    options = options or Options(sim.integrator, sim.rtol, sim.atol, sim.rk_steps, sim.max_num_steps)
+    model = load_model(b)
+    p = parameter_vector(prep, model.layout)
+    if x0 is None:
+        x0 = project_constraint(model, initial_state(model.layout, prep.scene, model.layout.n_modes), p)
+    grid = np.linspace(0.0, sim.t_end, sim.n_output)
+    return integrate(model, x0, p, grid, options)
+
+
+def run_scene(scene: Scene, out: Path | None = None, cache: Path | None = None, progress=None,
+              plot: bool = True) -> RunResult:
+    """Everything ``symflex run`` does, as one call."""
+    say = progress or (lambda msg: None)
+    tic = time.perf_counter()
+    prep = prepare(scene)
+    b = build(prep, cache, say)
+    say(f"integrating {scene.simulation.t_end:g} s with {scene.simulation.integrator}")
+    res = simulate_scene(prep, b)
+    summary = {
+        "scene": scene.name, "frame": prep.structure.frame, "n_modes": prep.structure.n_modes,
+        "build": {"directory": str(b.directory), "reused": b.reused, "digest": prep.digest},
+        "timings_s": dict(prep.timings, **b.timings, integrate_s=res.stats.get("wall_time_s")),
+        "integrator": res.stats, "counts": b.manifest.get("counts", {}),
+        "frequencies_hz": [float(f) for f in (prep.body.frequencies_hz if prep.body.frequencies_hz is not None else [])],
+        "outputs": {nm: {"final": float(res.y[-1, i]), "min": float(res.y[:, i].min()), "max": float(res.y[:, i].max())}
+                    for i, nm in enumerate(res.layout.y)},
+    }
+    files = {}
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        files["csv"] = out / "results.csv"
+        write_atomic(files["csv"], results_csv(res))
+        if plot:
+            files["png"] = out / "outputs.png"
+            plot_outputs(res, files["png"], title=scene.name)
+        summary["timings_s"]["total_s"] = time.perf_counter() - tic
+        files["summary"] = out / "summary.json"
+        write_atomic(files["summary"], json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    else:
+        summary["timings_s"]["total_s"] = time.perf_counter() - tic
+    return RunResult(prep, b, res, summary, files)
+
+
+def results_csv(res: SimulationResult) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["t", *res.layout.y])
+    for i, t in enumerate(res.t):
+        w.writerow([repr(float(t)), *(repr(float(v)) for v in res.y[i])])
+    return buf.getvalue()
+
+
+def plot_outputs(res: SimulationResult, path: Path, title: str = "") -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names = res.layout.y or ("(no outputs)",)
+    fig, axes = plt.subplots(len(names), 1, figsize=(7, 1.8 * len(names) + 0.6), sharex=True, squeeze=False)
+    for i, nm in enumerate(res.layout.y):
+        ax = axes[i, 0]
+        ax.plot(res.t, res.y[:, i], lw=1)
+        ax.set_ylabel(nm, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    tmp = Path(path).with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)

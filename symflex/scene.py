@@ -1,0 +1,383 @@
+"""Scene files: YAML in, a validated frozen :class:`Scene` out.
+
+Every key, its unit and its default are documented in ``docs/scenes.md``.
+Scene files are untrusted: nothing in them is evaluated; expressions go
+through :mod:`symflex.expr`; files they name must lie under the scene's
+directory.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .frames import FRAMES
+from .validate import Reader, SceneError, check_number, check_seq
+
+SOURCES = ("beam", "lumped", "fe")
+INTEGRATORS = ("idas", "cvodes", "rk")
+OUTPUT_KINDS = {
+    # kind: (needs component, needs point, needs points, needs mode)
+    "energy": (False, False, False, False),
+    "kinetic_energy": (False, False, False, False),
+    "strain_energy": (False, False, False, False),
+    "angular_velocity": (True, False, False, False),
+    "linear_momentum": (True, False, False, False),
+    "angular_momentum": (True, False, False, False),
+    "deflection": (True, True, False, False),
+    "position": (True, True, False, False),
+    "elongation": (False, False, True, False),
+    "modal": (False, False, False, True),
+    "reaction_force": (True, False, False, False),
+    "reaction_torque": (True, False, False, False),
+    "constraint_residual": (False, False, False, False),
+    "quaternion_drift": (False, False, False, False),
+}
+COMPONENTS = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class BodySpec:
+    """One body: its source (validated keyword arguments), frame choice and damping."""
+
+    name: str
+    source_type: str
+    source: dict
+    frame: str
+    damping_ratio: float = 0.0
+
+
+@dataclass(frozen=True)
+class Motion:
+    """How the body frame moves: ``free`` or ``prescribed`` (position(t), rotation angle(t) about a fixed axis)."""
+
+    kind: str
+    position: tuple = ()
+    axis: tuple = (0.0, 0.0, 1.0)
+    angle: Any = None
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state. velocity: inertial components of the origin velocity; angular_velocity: body components."""
+
+    position: tuple = (0.0, 0.0, 0.0)
+    quaternion: tuple = (1.0, 0.0, 0.0, 0.0)
+    velocity: tuple = (0.0, 0.0, 0.0)
+    angular_velocity: tuple = (0.0, 0.0, 0.0)
+    modes: tuple = ()
+    mode_rates: tuple = ()
+
+
+@dataclass(frozen=True)
+class Load:
+    kind: str            # force | torque
+    point: str | None    # material point for forces (None: frame origin)
+    frame: str           # body | inertial
+    value: tuple         # three expressions of t
+
+
+@dataclass(frozen=True)
+class Output:
+    name: str
+    kind: str
+    component: int | None = None
+    point: str | None = None
+    points: tuple = ()
+    mode: int | None = None
+
+
+@dataclass(frozen=True)
+class Simulation:
+    t_end: float = 1.0
+    n_output: int = 201
+    integrator: str = "idas"
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    rk_steps: int = 10
+    max_num_steps: int = 100000
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene (see docs/scenes.md)."""
+
+    name: str
+    directory: Path
+    parameters: dict
+    bodies: tuple
+    planar: bool
+    motion: Motion
+    initial: Initial
+    gravity: tuple
+    loads: tuple
+    outputs: tuple
+    simulation: Simulation
+    opt_level: str = "-O2"
+    text: str = field(default="", repr=False)
+
+    @property
+    def body(self) -> BodySpec:
+        return self.bodies[0]
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise SceneError(f"{path}: cannot read scene file ({e.strerror})") from None
+    return parse_scene(text, path.parent, default_name=path.stem)
+
+
+class _SafeLoader(yaml.SafeLoader):
+    """SafeLoader without YAML's implicit timestamps and with duplicate-key errors."""
+
+
+def _no_duplicates(loader, node, deep=False):
+    seen = set()
+    for k, _ in node.value:
+        key = loader.construct_object(k, deep=deep)
+        if key in seen:
+            raise SceneError(f"duplicate key {key!r} (line {k.start_mark.line + 1})")
+        seen.add(key)
+    return loader.construct_mapping(node, deep)
+
+
+_SafeLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _no_duplicates)
+
+
+def parse_scene(text: str, directory: str | Path = ".", default_name: str = "scene") -> Scene:
+    """Validate scene YAML ``text``; files it names are looked up under ``directory``."""
+    if len(text) > 1_000_000:
+        raise SceneError("<scene>: file too large (> 1 MB)")
+    try:
+        data = yaml.load(text, Loader=_SafeLoader)
+    except yaml.YAMLError as e:
+        raise SceneError(f"<scene>: not valid YAML: {e}") from None
+    directory = Path(directory)
+    r = Reader(data, "")
+    name = r.string("name", default_name if default_name.isidentifier() else "scene", identifier=True)
+    pr = r.sub("parameters", {})
+    params = {}
+    for k in list(pr.data):
+        if not (isinstance(k, str) and k.isidentifier() and not k.startswith("_") and k not in ("t", "pi")):
+            raise SceneError(f"parameters.{k}: parameter names must be identifiers other than t and pi")
+        params[k] = pr.number(k)
+    names = tuple(params)
+
+    bodies = tuple(_body(b, directory) for b in r.items("bodies"))
+    if len(bodies) != 1:
+        raise SceneError(f"bodies: exactly one body is supported in this version, got {len(bodies)}")
+    planar = r.boolean("planar", False)
+    motion = _motion(r.sub("motion", {"type": "free"}), names)
+    initial = _initial(r.sub("initial", {}), planar)
+    gravity = tuple(r.vector("gravity", [0.0, 0.0, 0.0]))
+    loads = tuple(_load(x, names) for x in r.items("loads", []))
+    outputs = _outputs(r.sub("outputs", {}), motion, bodies[0])
+    simulation = _simulation(r.sub("simulation", {}))
+    bopt = r.sub("build", {})
+    opt = bopt.string("optimization", "-O2", choices=("-O0", "-O1", "-O2", "-O3"))
+    r.finish()
+    if planar:
+        if abs(gravity[2]) > 0:
+            raise SceneError(f"gravity: a planar scene needs gravity in the xy plane, got {list(gravity)}")
+        for i, ld in enumerate(loads):
+            if ld.kind == "force" and ld.value[2] != 0 or ld.kind == "torque" and (ld.value[0] != 0 or ld.value[1] != 0):
+                raise SceneError(f"loads[{i}].value: a planar scene takes in-plane forces and z torques only")
+    return Scene(name, directory, params, bodies, planar, motion, initial, gravity, loads, outputs, simulation,
+                 opt, text)
+
+
+def _body(r: Reader, directory: Path) -> BodySpec:
+    name = r.string("name", "body", identifier=True)
+    present = [s for s in SOURCES if r.has(s)]
+    if len(present) != 1:
+        raise SceneError(f"{r.path}: must have exactly one source key among {', '.join(SOURCES)}, got "
+                         f"{', '.join(present) or 'none'}")
+    kind = present[0]
+    s = r.sub(kind)
+    if kind == "beam":
+        I = s.number("I", None, min_exclusive=0)
+        Iy = s.number("Iy", I, min_exclusive=0)
+        if Iy is None:
+            raise s.error("I", "missing (give I, or Iy and optionally Iz)")
+        src = dict(length=s.number("length", min_exclusive=0), E=s.number("E", min_exclusive=0),
+                   rho=s.number("rho", min_exclusive=0), A=s.number("A", min_exclusive=0), Iy=Iy,
+                   Iz=s.number("Iz", Iy, min_exclusive=0),
+                   ends=s.string("ends", "free-free", choices=("clamped-free", "free-free", "pinned-free")),
+                   planes=tuple(_planes(s)), n_modes=s.number("modes", 4, min=0, max=40, integer=True),
+                   axial_modes=s.number("axial_modes", 0, min=0, max=20, integer=True))
+        pts = s.sub("points", {})
+        src["points"] = {k: pts.number(k, min=0, max=src["length"]) for k in list(pts.data)}
+        for k in src["points"]:
+            if not (isinstance(k, str) and k.isidentifier()):
+                raise SceneError(f"{pts.path}.{k}: point names must be identifiers")
+    elif kind == "lumped":
+        masses = [check_number(m, f"{s.path}.masses[{i}]", min_exclusive=0)
+                  for i, m in enumerate(s.seq("masses", min_length=2))]
+        pos = s.seq("positions", length=len(masses))
+        positions = []
+        for i, p in enumerate(pos):
+            p = check_seq(p, f"{s.path}.positions[{i}]")
+            if len(p) not in (2, 3):
+                raise SceneError(f"{s.path}.positions[{i}]: must have 2 or 3 coordinates, got {len(p)}")
+            positions.append([check_number(x, f"{s.path}.positions[{i}][{j}]") for j, x in enumerate(p)] + [0.0] * (3 - len(p)))
+        node_names = s.seq("names", [f"p{i}" for i in range(len(masses))], length=len(masses))
+        for i, nm in enumerate(node_names):
+            if not (isinstance(nm, str) and nm.isidentifier()):
+                raise SceneError(f"{s.path}.names[{i}]: must be an identifier, got {nm!r}")
+        springs = []
+        for i, sp_ in enumerate(s.seq("springs", min_length=1)):
+            sp_ = check_seq(sp_, f"{s.path}.springs[{i}]", length=3)
+            ends = []
+            for j in range(2):
+                e = sp_[j]
+                if isinstance(e, str) and e in node_names:
+                    e = node_names.index(e)
+                e = check_number(e, f"{s.path}.springs[{i}][{j}]", min=0, max=len(masses) - 1, integer=True)
+                ends.append(e)
+            springs.append((ends[0], ends[1], check_number(sp_[2], f"{s.path}.springs[{i}][2]", min_exclusive=0)))
+        cl = s.sub("clamps", {})
+        clamps = {}
+        for k in list(cl.data):
+            if k not in node_names:
+                raise SceneError(f"{cl.path}.{k}: unknown node; expected one of {', '.join(node_names)}")
+            d = cl.string(k)
+            if not d or any(c not in "xyz" for c in d):
+                raise SceneError(f"{cl.path}.{k}: must be a string of directions from 'xyz', got {d!r}")
+            clamps[k] = list(d)
+        src = dict(masses=masses, positions=positions, springs=springs, node_names=list(node_names),
+                   clamps=clamps or None, n_modes=s.number("modes", None, min=1, integer=True))
+    else:
+        src = dict(n_modes=s.number("modes", min=1, max=200, integer=True),
+                   clamped_nodes=tuple(check_number(v, f"{s.path}.clamped_nodes[{i}]", min=0, integer=True)
+                                       for i, v in enumerate(s.seq("clamped_nodes", []))),
+                   dofs=s.string("dofs", None) if s.has("dofs") else None)
+        for key in ("file", "mass", "stiffness", "nodes"):
+            if s.has(key):
+                src[key] = _scene_file(s, key, directory)
+        if "file" not in src and not all(k in src for k in ("mass", "stiffness", "nodes")):
+            raise SceneError(f"{s.path}: give file (an .npz), or mass, stiffness and nodes files")
+        pts = s.sub("points", {})
+        src["points"] = {k: pts.number(k, min=0, integer=True) for k in list(pts.data)}
+    frame = r.string("frame", "attached", choices=FRAMES)
+    damping = r.number("damping_ratio", 0.0, min=0, max=10)
+    if frame == "free_modes" and (kind == "beam" and src["ends"] != "free-free"
+                                  or kind == "lumped" and src["clamps"] or kind == "fe" and src["clamped_nodes"]):
+        raise SceneError(f"{r.path}.frame: free_modes needs a free body (beam ends free-free, no clamps), got "
+                         f"frame free_modes with a constrained source")
+    return BodySpec(name, kind, src, frame, damping)
+
+
+def _planes(s: Reader) -> list[str]:
+    v = s.raw("planes", ["y"])
+    v = [v] if isinstance(v, str) else check_seq(v, f"{s.path}.planes", min_length=1)
+    for i, p in enumerate(v):
+        if p not in ("y", "z"):
+            raise SceneError(f"{s.path}.planes[{i}]: must be 'y' or 'z', got {p!r}")
+    if len(set(v)) != len(v):
+        raise SceneError(f"{s.path}.planes: repeated entries {v}")
+    return list(v)
+
+
+def _scene_file(s: Reader, key: str, directory: Path) -> Path:
+    rel = s.string(key)
+    p = Path(rel)
+    if p.is_absolute() or ".." in p.parts:
+        raise s.error(key, f"must be a path relative to the scene's directory without '..', got {rel!r}")
+    full = directory / p
+    if not full.is_file():
+        raise s.error(key, f"file not found: {rel!r} (relative to {directory})")
+    return full
+
+
+def _motion(r: Reader, names) -> Motion:
+    kind = r.string("type", "free", choices=("free", "prescribed"))
+    if kind == "free":
+        return Motion("free")
+    pos = r.seq("position", [0, 0, 0], length=3)
+    position = tuple(_expr_item(r, "position", i, v, names) for i, v in enumerate(pos))
+    axis = r.vector("axis", [0.0, 0.0, 1.0])
+    nrm = math.sqrt(sum(a * a for a in axis))
+    if nrm == 0:
+        raise r.error("axis", f"must be a nonzero vector, got {axis}")
+    angle = r.expression("angle", names, 0)
+    return Motion("prescribed", position, tuple(a / nrm for a in axis), angle)
+
+
+def _expr_item(r: Reader, key, i, v, names):
+    from .validate import check_expression
+    return check_expression(v, f"{r.path}.{key}[{i}]", names)
+
+
+def _initial(r: Reader, planar: bool) -> Initial:
+    pos = tuple(r.vector("position", [0.0, 0.0, 0.0]))
+    if r.has("quaternion"):
+        q = r.vector("quaternion", length=4)
+        nq = math.sqrt(sum(a * a for a in q))
+        if abs(nq - 1) > 1e-6:
+            raise r.error("quaternion", f"must be a unit quaternion [w, x, y, z], got norm {nq:.6g}")
+        quat = tuple(a / nq for a in q)
+    else:
+        o = r.sub("orientation", {})
+        axis = o.vector("axis", [0.0, 0.0, 1.0])
+        na = math.sqrt(sum(a * a for a in axis))
+        if na == 0:
+            raise o.error("axis", f"must be a nonzero vector, got {axis}")
+        ang = o.number("angle", 0.0)
+        quat = (math.cos(ang / 2),) + tuple(math.sin(ang / 2) * a / na for a in axis)
+    vel = tuple(r.vector("velocity", [0.0, 0.0, 0.0]))
+    om = tuple(r.vector("angular_velocity", [0.0, 0.0, 0.0]))
+    modes = tuple(check_number(x, f"{r.path}.modes[{i}]") for i, x in enumerate(r.seq("modes", [])))
+    rates = tuple(check_number(x, f"{r.path}.mode_rates[{i}]") for i, x in enumerate(r.seq("mode_rates", [])))
+    if planar:
+        if pos[2] != 0 or vel[2] != 0 or om[0] != 0 or om[1] != 0 or quat[1] != 0 or quat[2] != 0:
+            raise SceneError(f"{r.path or 'initial'}: a planar scene needs z = 0, v_z = 0, rotation about z only")
+    return Initial(pos, quat, vel, om, modes, rates)
+
+
+def _load(r: Reader, names) -> Load:
+    kind = r.string("type", choices=("force", "torque"))
+    point = r.string("point", None) if kind == "force" and r.has("point") else None
+    frame = r.string("frame", "body", choices=("body", "inertial"))
+    vals = r.seq("value", length=3)
+    return Load(kind, point, frame, tuple(_expr_item(r, "value", i, v, names) for i, v in enumerate(vals)))
+
+
+def _outputs(r: Reader, motion: Motion, body: BodySpec) -> tuple:
+    out = []
+    for name in list(r.data):
+        if not (isinstance(name, str) and name.isidentifier() and name != "t"):
+            raise SceneError(f"outputs.{name}: output names must be identifiers other than t")
+        o = r.sub(name)
+        kind = o.string("kind", choices=tuple(OUTPUT_KINDS))
+        need_c, need_p, need_pp, need_m = OUTPUT_KINDS[kind]
+        comp = COMPONENTS[o.string("component", choices=tuple(COMPONENTS))] if need_c else None
+        point = o.string("point") if need_p else None
+        pts = tuple(o.seq("points", length=2)) if need_pp else ()
+        for i, p in enumerate(pts):
+            if not isinstance(p, str):
+                raise SceneError(f"{o.path}.points[{i}]: must be a point name, got {p!r}")
+        mode = o.number("mode", min=1, integer=True) if need_m else None
+        if kind.startswith("reaction") and motion.kind != "prescribed":
+            raise o.error("kind", f"{kind} needs a prescribed frame motion (motion.type: prescribed)")
+        if kind == "constraint_residual" and body.frame != "tisserand":
+            raise o.error("kind", "constraint_residual needs frame: tisserand")
+        out.append(Output(name, kind, comp, point, pts, mode))
+    return tuple(out)
+
+
+def _simulation(r: Reader) -> Simulation:
+    return Simulation(t_end=r.number("t_end", 1.0, min_exclusive=0),
+                      n_output=r.number("n_output", 201, min=2, max=1_000_000, integer=True),
+                      integrator=r.string("integrator", "idas", choices=INTEGRATORS),
+                      rtol=r.number("rtol", 1e-8, min_exclusive=0, max=0.1),
+                      atol=r.number("atol", 1e-10, min_exclusive=0),
+                      rk_steps=r.number("rk_steps", 10, min=1, max=100000, integer=True),
+                      max_num_steps=r.number("max_num_steps", 100000, min=1, integer=True))

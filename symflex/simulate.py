@@ -1,0 +1,144 @@
+"""Integration of a built model: CasADi's integrators drive the compiled functions.
+
+No Python runs inside the integration loop: the integrator is created from
+``casadi.external`` functions of the shared library and called once for the
+whole output grid; the outputs are evaluated by one mapped call.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .model import Layout
+
+log = logging.getLogger(__name__)
+
+
+class SimulationError(RuntimeError):
+    """The integrator failed; the message says where and why."""
+
+
+@dataclass(frozen=True)
+class Options:
+    """Integrator choice and tolerances (see docs/scenes.md, ``simulation``)."""
+
+    method: str = "idas"
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    rk_steps: int = 10
+    max_num_steps: int = 100000
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    t: np.ndarray
+    x: np.ndarray          # (n_t, nx)
+    y: np.ndarray          # (n_t, ny)
+    layout: Layout
+    stats: dict = field(default_factory=dict)
+
+    def output(self, name: str) -> np.ndarray:
+        return self.y[:, self.layout.y.index(name)]
+
+    def state(self, name: str) -> np.ndarray:
+        return self.x[:, self.layout.x.index(name)]
+
+
+class LoadedModel:
+    """The functions of a compiled model library, loaded with ``casadi.external``."""
+
+    def __init__(self, library: str | Path, name: str, layout: Layout):
+        self.library = str(library)
+        self.name = name
+        self.layout = layout
+        self._cache: dict = {}
+
+    def function(self, key: str) -> ca.Function:
+        if key not in self._cache:
+            self._cache[key] = ca.external(f"{self.name}_{key}", self.library)
+        return self._cache[key]
+
+    def consistent_z(self, t0: float, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        return np.array(self.function("accel")(t0, x0, p)).ravel()
+
+
+def project_constraint(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t0: float = 0.0) -> np.ndarray:
+    """Make the Tisserand condition hold at t0 by adjusting the rotation-mode rates.
+
+    The rotation modes are the last ``n_lambda`` modal coordinates.
+    """
+    lay = model.layout
+    k = lay.n_lambda
+    if not k:
+        return x0
+    h, B = (np.array(a) for a in model.function("constraint")(t0, x0, p))
+    n = lay.n_modes
+    x = x0.copy()
+    i0 = lay.n_q + lay.n_w - n  # first etadot
+    etad = x[i0:i0 + n]
+    Bel, Brot = B[:, :n - k], B[:, n - k:]
+    etad[n - k:] = np.linalg.solve(Brot, -Bel @ etad[:n - k])
+    x[i0:i0 + n] = etad
+    return x
+
+
+def integrate(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndarray,
+              options: Options = Options()) -> SimulationResult:
+    """Integrate from ``x0`` over ``t_grid`` (t_grid[0] is the initial time)."""
+    t_grid = np.asarray(t_grid, dtype=float)
+    t0, tout = float(t_grid[0]), t_grid[1:]
+    lay = model.layout
+    common = {"max_num_steps": options.max_num_steps}
+    if options.method == "idas":
+        dae = model.function("dae")
+        opts = dict(common, reltol=options.rtol, abstol=options.atol, suppress_algebraic=True)
+        integ = ca.integrator("sim", "idas", dae, t0, tout, opts)
+        z0 = model.consistent_z(t0, x0, p)
+        args = {"x0": x0, "z0": z0, "p": p}
+    elif options.method == "cvodes":
+        integ = ca.integrator("sim", "cvodes", model.function("ode"), t0, tout,
+                              dict(common, reltol=options.rtol, abstol=options.atol))
+        args = {"x0": x0, "p": p}
+    elif options.method == "rk":
+        integ = ca.integrator("sim", "rk", model.function("ode"), t0, tout,
+                              {"number_of_finite_elements": options.rk_steps})
+        args = {"x0": x0, "p": p}
+    else:
+        raise ValueError(f"simulation.integrator: must be idas, cvodes or rk, got {options.method!r}")
+    tic = time.perf_counter()
+    try:
+        res = integ(**args)
+    except RuntimeError as e:
+        raise SimulationError(f"{options.method} failed: {str(e).splitlines()[-1] if str(e) else e}") from None
+    wall = time.perf_counter() - tic
+    xs = np.hstack([np.asarray(x0).reshape(-1, 1), np.array(res["xf"])]).T
+    stats = _stats(integ, options.method)
+    stats["wall_time_s"] = wall
+    y = evaluate_outputs(model, t_grid, xs, p)
+    return SimulationResult(t_grid, xs, y, lay, stats)
+
+
+def evaluate_outputs(model: LoadedModel, t_grid: np.ndarray, xs: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """All outputs along a trajectory in one mapped call."""
+    if not model.layout.y:
+        return np.zeros((len(t_grid), 0))
+    fo = model.function("outputs").map(len(t_grid))
+    return np.array(fo(t_grid.reshape(1, -1), xs.T, np.tile(p.reshape(-1, 1), (1, len(t_grid))))).T
+
+
+def _stats(integ: ca.Function, method: str) -> dict:
+    try:
+        s = integ.stats()
+    except RuntimeError:
+        return {"method": method}
+    keep = ("nsteps", "nfevals", "netfails", "nniters", "nncfails", "nlinsetups", "n_call_jacF", "njevals")
+    out = {k: int(s[k]) for k in keep if k in s and isinstance(s[k], (int, float))}
+    out["method"] = method
+    out["success"] = bool(s.get("success", True))
+    return out

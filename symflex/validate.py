@@ -1,0 +1,154 @@
+"""A small reader for untrusted nested data: every error names its key path.
+
+Usage::
+
+    r = Reader(data, "")            # the whole document
+    body = r.sub("bodies").item(0)  # -> path "bodies[0]"
+    L = body.sub("beam").number("length", min_exclusive=0)
+    r.finish()                      # unknown keys are errors
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable
+
+from . import expr as ex
+
+
+class SceneError(ValueError):
+    """A scene file is invalid; the message names the key path, the value and what is expected."""
+
+
+def _show(v: Any) -> str:
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+class Reader:
+    """Typed access to a mapping, recording which keys were read."""
+
+    def __init__(self, data: Any, path: str = "", expected: str = "a mapping"):
+        if not isinstance(data, dict):
+            raise SceneError(f"{path or '<scene>'}: must be {expected}, got {_show(data)}")
+        self.data = data
+        self.path = path
+        self.used: set[str] = set()
+        self.children: list[Reader] = []
+
+    def _p(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = ..., required: bool = False) -> Any:
+        self.used.add(key)
+        if key not in self.data or self.data[key] is None and default is not ...:
+            if required or default is ...:
+                raise SceneError(f"{self._p(key)}: missing (required)")
+            return default
+        return self.data[key]
+
+    def error(self, key: str, msg: str) -> SceneError:
+        return SceneError(f"{self._p(key)}: {msg}")
+
+    # -- scalars -----------------------------------------------------------
+    def number(self, key: str, default: Any = ..., *, min: float | None = None, min_exclusive: float | None = None,
+               max: float | None = None, integer: bool = False) -> float:
+        v = self.raw(key, default)
+        if v is None and default is None:
+            return None
+        return check_number(v, self._p(key), min=min, min_exclusive=min_exclusive, max=max, integer=integer)
+
+    def boolean(self, key: str, default: Any = ...) -> bool:
+        v = self.raw(key, default)
+        if not isinstance(v, bool):
+            raise self.error(key, f"must be true or false, got {_show(v)}")
+        return v
+
+    def string(self, key: str, default: Any = ..., *, choices: Iterable[str] | None = None,
+               identifier: bool = False) -> str:
+        v = self.raw(key, default)
+        if v is None and default is None:
+            return None
+        if not isinstance(v, str):
+            raise self.error(key, f"must be a string, got {_show(v)}")
+        if choices is not None and v not in tuple(choices):
+            raise self.error(key, f"must be one of {', '.join(choices)}, got {_show(v)}")
+        if identifier and not (v.isidentifier() and v.isascii() and not v.startswith("_")):
+            raise self.error(key, f"must be an identifier (letters, digits, _; not starting with _ or a digit), got {_show(v)}")
+        return v
+
+    def expression(self, key: str, names: Iterable[str], default: Any = ...):
+        v = self.raw(key, default)
+        return check_expression(v, self._p(key), names)
+
+    # -- containers ----------------------------------------------------------
+    def sub(self, key: str, default: Any = ...) -> "Reader":
+        v = self.raw(key, default)
+        child = Reader(v, self._p(key))
+        self.children.append(child)
+        return child
+
+    def seq(self, key: str, default: Any = ..., *, length: int | None = None, min_length: int = 0) -> list:
+        v = self.raw(key, default)
+        return check_seq(v, self._p(key), length=length, min_length=min_length)
+
+    def vector(self, key: str, default: Any = ..., *, length: int = 3) -> list[float]:
+        v = self.seq(key, default, length=length)
+        return [check_number(x, f"{self._p(key)}[{i}]") for i, x in enumerate(v)]
+
+    def items(self, key: str, default: Any = ...) -> list["Reader"]:
+        out = []
+        for i, item in enumerate(self.seq(key, default)):
+            child = Reader(item, f"{self._p(key)}[{i}]")
+            self.children.append(child)
+            out.append(child)
+        return out
+
+    def mapping(self, key: str, default: Any = ...) -> "Reader":
+        return self.sub(key, default)
+
+    def finish(self) -> None:
+        """Raise on keys nobody read (typos), recursively."""
+        extra = sorted(set(map(str, self.data)) - self.used)
+        if extra:
+            raise SceneError(f"{self._p(extra[0])}: unknown key; expected one of {', '.join(sorted(self.used)) or '(none)'}")
+        for c in self.children:
+            c.finish()
+
+
+def check_number(v: Any, path: str, *, min=None, min_exclusive=None, max=None, integer=False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise SceneError(f"{path}: must be a {'whole ' if integer else ''}number, got {_show(v)}")
+    if not math.isfinite(v):
+        raise SceneError(f"{path}: must be finite, got {v}")
+    if integer and int(v) != v:
+        raise SceneError(f"{path}: must be a whole number, got {v}")
+    if min_exclusive is not None and not v > min_exclusive:
+        raise SceneError(f"{path}: must be > {min_exclusive:g}, got {v:g}")
+    if min is not None and not v >= min:
+        raise SceneError(f"{path}: must be >= {min:g}, got {v:g}")
+    if max is not None and not v <= max:
+        raise SceneError(f"{path}: must be <= {max:g}, got {v:g}")
+    return int(v) if integer else float(v)
+
+
+def check_seq(v: Any, path: str, *, length: int | None = None, min_length: int = 0) -> list:
+    if not isinstance(v, (list, tuple)):
+        raise SceneError(f"{path}: must be a list, got {_show(v)}")
+    if length is not None and len(v) != length:
+        raise SceneError(f"{path}: must have {length} entries, got {len(v)}")
+    if len(v) < min_length:
+        raise SceneError(f"{path}: must have at least {min_length} entries, got {len(v)}")
+    return list(v)
+
+
+def check_expression(v: Any, path: str, names: Iterable[str]):
+    if isinstance(v, bool) or not isinstance(v, (str, int, float)):
+        raise SceneError(f"{path}: must be a number or an expression string, got {_show(v)}")
+    try:
+        return ex.parse(v, names)
+    except ex.ExpressionError as e:
+        raise SceneError(f"{path}: {e}") from None
