@@ -11,6 +11,7 @@ Usage::
 from __future__ import annotations
 
 import math
+import re
 from typing import Any, Iterable
 
 from . import expr as ex
@@ -119,7 +120,12 @@ class Reader:
             c.finish()
 
 
+_NUMERIC = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
+
+
 def check_number(v: Any, path: str, *, min=None, min_exclusive=None, max=None, integer=False) -> float:
+    if isinstance(v, str) and _NUMERIC.match(v.strip()):
+        v = float(v)  # YAML 1.1 reads 7.0e10 (no sign in the exponent) as a string
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise SceneError(f"{path}: must be a {'whole ' if integer else ''}number, got {_show(v)}")
     if not math.isfinite(v):

@@ -1,0 +1,128 @@
+"""The ``symflex`` command: subcommands mirror the pipeline's stages.
+
+::
+
+    symflex run [SCENE] [--out DIR]             derive, generate, build (or reuse), simulate
+    symflex generate SCENE --out DIR             write the C project (and compile it with --compile)
+    symflex equations SCENE [--frame F|all] [--out DIR]   LaTeX of the simplified equations
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+from .resources import default_scene
+
+
+def _progress(quiet: bool):
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        if not quiet:
+            print(f"[{time.perf_counter() - t0:6.2f} s] {msg}", file=sys.stderr, flush=True)
+    return say
+
+
+def cmd_run(args) -> int:
+    from .run import run_scene
+    from .scene import load_scene
+    scene = load_scene(args.scene or default_scene())
+    out = Path(args.out) if args.out else Path("out") / scene.name
+    say = _progress(args.quiet)
+    say(f"scene {scene.name}: {scene.body.source_type} body, frame {scene.body.frame}")
+    r = run_scene(scene, out, cache=args.cache, progress=say, plot=not args.no_plot)
+    st = r.result.stats
+    say(f"done: {st.get('nsteps', '?')} steps, integration {st['wall_time_s'] * 1e3:.1f} ms, "
+        f"total {r.summary['timings_s']['total_s']:.2f} s")
+    print(f"results: {r.files['csv']}")
+    if "png" in r.files:
+        print(f"plot:    {r.files['png']}")
+    print(f"summary: {r.files['summary']}")
+    for nm, v in r.summary["outputs"].items():
+        print(f"  {nm:24s} final {v['final']: .9g}   range [{v['min']: .6g}, {v['max']: .6g}]")
+    return 0
+
+
+def cmd_generate(args) -> int:
+    from .codegen import compile_bundle
+    from .pipeline import generate, prepare
+    from .scene import load_scene
+    scene = load_scene(args.scene)
+    say = _progress(args.quiet)
+    prep = prepare(scene)
+    bundle, eqs, timings = generate(prep, Path(args.out), say)
+    if args.compile:
+        say("compiling")
+        compile_bundle(bundle, scene.opt_level)
+    for f in bundle.sources:
+        print(Path(args.out) / f)
+    print(f"operations: {json.dumps(eqs.counts)}")
+    return 0
+
+
+def cmd_equations(args) -> int:
+    from .latex import write_equations
+    from .scene import load_scene
+    scene = load_scene(args.scene)
+    out = Path(args.out) if args.out else Path("out") / scene.name
+    say = _progress(args.quiet)
+    files = write_equations(scene, args.frame, out, pdf=not args.no_pdf, progress=say)
+    for f in files:
+        print(f)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="symflex", description=__doc__.split("\n")[0])
+    ap.add_argument("-v", "--verbose", action="store_true", help="log the library's steps")
+    sub = ap.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="derive, generate, build and simulate a scene")
+    r.add_argument("scene", nargs="?", help="scene YAML (default: the bundled two-mass example)")
+    r.add_argument("--out", help="output directory (default: out/<scene name>)")
+    r.add_argument("--cache", help="build cache directory (default: $SYMFLEX_CACHE or ~/.cache/symflex)")
+    r.add_argument("--no-plot", action="store_true", help="skip the PNG plot")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+    r.set_defaults(func=cmd_run)
+    g = sub.add_parser("generate", help="write the C project of a scene")
+    g.add_argument("scene")
+    g.add_argument("--out", required=True)
+    g.add_argument("--compile", action="store_true", help="also build the shared library")
+    g.add_argument("-q", "--quiet", action="store_true")
+    g.set_defaults(func=cmd_generate)
+    e = sub.add_parser("equations", help="write the simplified equations as LaTeX")
+    e.add_argument("scene")
+    e.add_argument("--frame", default=None, help="attached, centroidal, buckens, tisserand, free_modes or all "
+                                                  "(default: the scene's)")
+    e.add_argument("--out", help="output directory (default: out/<scene name>)")
+    e.add_argument("--no-pdf", action="store_true", help="do not run pdflatex even if installed")
+    e.add_argument("-q", "--quiet", action="store_true")
+    e.set_defaults(func=cmd_equations)
+    return ap
+
+
+def main(argv=None) -> int:
+    from .codegen import BuildError
+    from .simulate import SimulationError
+    from .validate import SceneError
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except SceneError as e:
+        print(f"symflex: invalid scene: {e}", file=sys.stderr)
+        return 2
+    except (BuildError, SimulationError) as e:
+        print(f"symflex: {e}", file=sys.stderr)
+        return 3
+    except (OSError, ValueError) as e:
+        print(f"symflex: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

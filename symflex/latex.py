@@ -1,0 +1,107 @@
+"""LaTeX of the simplified equations, per frame choice, from a jinja2 template."""
+
+from __future__ import annotations
+
+import logging
+import re
+import shutil
+import subprocess
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import sympy as sp
+
+from .codegen import _env, write_atomic
+from .frames import FRAMES
+from .scene import Scene
+
+log = logging.getLogger(__name__)
+
+_AX = "xyz"
+
+
+def latex_name(name: str) -> str:
+    """LaTeX for a symbol name of :mod:`symflex.equations`."""
+    rules = [
+        (r"^m$", lambda m: "m"),
+        (r"^c0_(\w)$", lambda m: rf"c_{{0{m[1]}}}"),
+        (r"^S_(\w)_(\d+)$", lambda m: rf"S_{{{m[2]},{m[1]}}}"),
+        (r"^J0_(\w\w)$", lambda m: rf"J^{{0}}_{{{m[1]}}}"),
+        (r"^J1_(\d+)_(\w\w)$", lambda m: rf"J^{{1,{m[1]}}}_{{{m[2]}}}"),
+        (r"^J2_(\d+)_(\d+)_(\w\w)$", lambda m: rf"J^{{2,{m[1]}{m[2]}}}_{{{m[3]}}}"),
+        (r"^alpha_(\w)_(\d+)$", lambda m: rf"\alpha_{{{m[2]},{m[1]}}}"),
+        (r"^G_(\d+)_(\d+)_(\w)$", lambda m: rf"G_{{{m[1]}{m[2]},{m[3]}}}"),
+        (r"^Me_(\d+)_(\d+)$", lambda m: rf"M_{{{m[1]}{m[2]}}}"),
+        (r"^K_(\d+)_(\d+)$", lambda m: rf"K_{{{m[1]}{m[2]}}}"),
+        (r"^omega_(\w)$", lambda m: rf"\omega_{{{m[1]}}}"),
+        (r"^tau_(\w)$", lambda m: rf"\tau_{{{m[1]}}}"),
+        (r"^eta_(\d+)$", lambda m: rf"\eta_{{{m[1]}}}"),
+        (r"^etadot_(\d+)$", lambda m: rf"\dot\eta_{{{m[1]}}}"),
+    ]
+    for pat, f in rules:
+        mm = re.match(pat, name)
+        if mm:
+            return f(mm)
+    return name
+
+
+def _tex(e, names) -> str:
+    return sp.latex(e, symbol_names=names)
+
+
+def frame_context(eqs) -> dict:
+    """Everything the template shows for one frame (computed here; the template only loops)."""
+    syms = set()
+    for e in list(eqs.mass_matrix) + list(eqs.forcing) + [eqs.kinetic_energy]:
+        syms |= e.free_symbols
+    names = {s: latex_name(s.name) for s in syms}
+    w = [latex_name(s.name) for s in eqs.velocities]
+    rows = [rf"\dot{{{x}}}" if not x.startswith(r"\dot") else rf"\ddot\eta_{{{x.split('{')[1]}" for x in w]
+    M = eqs.mass_matrix
+    mass = [{"i": i + 1, "j": j + 1, "tex": _tex(M[i, j], names)}
+            for i in range(M.shape[0]) for j in range(i, M.shape[1]) if M[i, j] != 0]
+    force = [{"w": w[i], "tex": _tex(eqs.forcing[i], names)} for i in range(len(w))]
+    cons = [{"a": _AX[a], "tex": _tex(eqs.constraint[k], names)} for k, a in enumerate(eqs.structure.constraint_axes)]
+    return {"frame": eqs.structure.frame, "n_modes": eqs.structure.n_modes, "w": w, "wdot": rows,
+            "mass": mass, "force": force, "constraint": cons, "counts": eqs.counts,
+            "T": _tex(eqs.kinetic_energy, names), "U": _tex(eqs.strain_energy, names),
+            "zero_mass": sum(1 for e in M if e == 0), "size": M.shape[0]}
+
+
+def render(scene: Scene, frames: list[str], progress=None) -> str:
+    from .equations import derive
+    from .pipeline import prepare
+    say = progress or (lambda msg: None)
+    ctxs = []
+    for fr in frames:
+        sc = scene if fr == scene.body.frame else replace(scene, bodies=(replace(scene.body, frame=fr),))
+        say(f"deriving the {fr} frame")
+        prep = prepare(sc)
+        ctxs.append(frame_context(derive(prep.structure)))
+    keys = ["mass_matrix_nonzeros", "mass_matrix_ops", "forcing_ops", "constraint_ops", "total_ops", "parameters"]
+    return _env().get_template("equations.tex.j2").render(scene=scene.name, frames=ctxs, count_keys=keys)
+
+
+def write_equations(scene: Scene, frame: str | None, out: Path, pdf: bool = True, progress=None) -> list[Path]:
+    frame = frame or scene.body.frame
+    if frame != "all" and frame not in FRAMES:
+        raise ValueError(f"--frame: must be one of {', '.join(FRAMES)} or all, got {frame!r}")
+    frames = list(FRAMES) if frame == "all" else [frame]
+    text = render(scene, frames, progress)
+    out = Path(out)
+    tex = out / f"equations_{frame}.tex"
+    write_atomic(tex, text)
+    files = [tex]
+    if pdf and shutil.which("pdflatex"):
+        with tempfile.TemporaryDirectory() as tmp:
+            proc = subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "-output-directory",
+                                   tmp, str(tex.resolve())], capture_output=True, text=True)
+            made = Path(tmp) / f"{tex.stem}.pdf"
+            if proc.returncode == 0 and made.is_file():
+                target = out / made.name
+                write_atomic(target, made.read_bytes())
+                files.append(target)
+            else:
+                log.warning("pdflatex failed; the .tex is still written: %s", proc.stdout[-1500:])
+    return files
