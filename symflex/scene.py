@@ -9,14 +9,16 @@ directory.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from .expr import FUNCTIONS, Num
 from .frames import FRAMES
-from .validate import Reader, SceneError, check_number, check_seq
+from .validate import Reader, SceneError, _show, check_number, check_seq
 
 SOURCES = ("beam", "lumped", "fe")
 INTEGRATORS = ("idas", "cvodes", "rk")
@@ -132,42 +134,94 @@ def load_scene(path: str | Path) -> Scene:
         text = path.read_text(encoding="utf-8")
     except OSError as e:
         raise SceneError(f"{path}: cannot read scene file ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise SceneError(f"{path}: not a UTF-8 text file (byte {e.start}), got {_show(e.object[e.start:e.start + 8])}") from None
     return parse_scene(text, path.parent, default_name=path.stem)
 
 
 class _SafeLoader(yaml.SafeLoader):
-    """SafeLoader without YAML's implicit timestamps and with duplicate-key errors."""
+    """SafeLoader without YAML's implicit timestamps (2020-01-01 stays a string)."""
 
 
-def _no_duplicates(loader, node, deep=False):
-    seen = set()
-    for k, _ in node.value:
-        key = loader.construct_object(k, deep=deep)
-        if key in seen:
-            raise SceneError(f"duplicate key {key!r} (line {k.start_mark.line + 1})")
-        seen.add(key)
-    return loader.construct_mapping(node, deep)
+_SafeLoader.yaml_implicit_resolvers = {
+    ch: [(tag, rx) for tag, rx in resolvers if tag != "tag:yaml.org,2002:timestamp"]
+    for ch, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_MERGE_TAG = "tag:yaml.org,2002:merge"
 
 
-_SafeLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _no_duplicates)
+def _key_path(path: str, key) -> str:
+    return f"{path}.{key}" if path else str(key)
+
+
+def _check_keys(loader: _SafeLoader, root) -> None:
+    """Duplicate keys, merge keys (<<) and non-scalar keys are errors naming the key path."""
+    stack, done = [(root, "")], set()
+    while stack:
+        node, path = stack.pop()
+        if id(node) in done:  # an alias of a node already checked
+            continue
+        done.add(id(node))
+        if isinstance(node, yaml.SequenceNode):
+            stack.extend((v, f"{path}[{i}]") for i, v in enumerate(node.value))
+        elif isinstance(node, yaml.MappingNode):
+            first = {}
+            for k, v in node.value:
+                line = k.start_mark.line + 1
+                if k.tag == _MERGE_TAG:
+                    raise SceneError(f"{path or '<scene>'}: YAML merge keys are not supported (line {line}), got '<<'")
+                if not isinstance(k, yaml.ScalarNode):
+                    raise SceneError(f"{path or '<scene>'}: keys must be plain names (line {line}), got a "
+                                     f"{'list' if isinstance(k, yaml.SequenceNode) else 'mapping'} as a key")
+                key = loader.construct_object(k)
+                if key in first:
+                    raise SceneError(f"{_key_path(path, key)}: duplicate key (lines {first[key]} and {line}), "
+                                     f"got {key!r} twice")
+                first[key] = line
+                stack.append((v, _key_path(path, key)))
+
+
+def _load_yaml(text: str):
+    loader = _SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_keys(loader, node)
+        return loader.construct_document(node)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
+        what = "; ".join(m for m in (getattr(e, "context", None), getattr(e, "problem", None)) if m) or str(e)
+        where, got = "", ""
+        if mark is not None:
+            where = f" at line {mark.line + 1}, column {mark.column + 1}"
+            lines = text.splitlines()
+            if mark.line < len(lines):
+                got = f", got {_show(lines[mark.line].strip())}"
+        raise SceneError(f"<scene>: not valid YAML{where}: {' '.join(what.split())}{got}") from None
+    except RecursionError:
+        raise SceneError("<scene>: not valid YAML: nested too deeply") from None
+    finally:
+        loader.dispose()
+
+
+_PARAM_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*", re.ASCII)
+_RESERVED = ("t", "pi", "and", "or", *FUNCTIONS)
 
 
 def parse_scene(text: str, directory: str | Path = ".", default_name: str = "scene") -> Scene:
     """Validate scene YAML ``text``; files it names are looked up under ``directory``."""
     if len(text) > 1_000_000:
         raise SceneError("<scene>: file too large (> 1 MB)")
-    try:
-        data = yaml.load(text, Loader=_SafeLoader)
-    except yaml.YAMLError as e:
-        raise SceneError(f"<scene>: not valid YAML: {e}") from None
+    data = _load_yaml(text)
     directory = Path(directory)
     r = Reader(data, "")
     name = r.string("name", default_name if default_name.isidentifier() else "scene", identifier=True)
     pr = r.sub("parameters", {})
     params = {}
     for k in list(pr.data):
-        if not (isinstance(k, str) and k.isidentifier() and not k.startswith("_") and k not in ("t", "pi")):
-            raise SceneError(f"parameters.{k}: parameter names must be identifiers other than t and pi")
+        if not (isinstance(k, str) and _PARAM_NAME.fullmatch(k) and k not in _RESERVED):
+            raise SceneError(f"parameters.{k}: parameter names must be identifiers (ASCII letters, digits, _; "
+                             f"starting with a letter) other than t, pi, and, or and the function names, got {k!r}")
         params[k] = pr.number(k)
     names = tuple(params)
 
@@ -187,9 +241,16 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
     if planar:
         if abs(gravity[2]) > 0:
             raise SceneError(f"gravity: a planar scene needs gravity in the xy plane, got {list(gravity)}")
+        if motion.kind == "prescribed" and abs(motion.axis[2]) != 1.0:
+            raise SceneError(f"motion.axis: a planar scene rotates about z, got {list(motion.axis)}")
+        if motion.kind == "prescribed" and motion.position[2] != Num(0.0):
+            raise SceneError(f"motion.position[2]: a planar scene moves in the xy plane, so this must be 0, got "
+                             f"{_show(data['motion']['position'][2])}")
         for i, ld in enumerate(loads):
-            if ld.kind == "force" and ld.value[2] != 0 or ld.kind == "torque" and (ld.value[0] != 0 or ld.value[1] != 0):
-                raise SceneError(f"loads[{i}].value: a planar scene takes in-plane forces and z torques only")
+            for j in ((2,) if ld.kind == "force" else (0, 1)):
+                if ld.value[j] != Num(0.0):
+                    raise SceneError(f"loads[{i}].value[{j}]: a planar scene takes in-plane forces and z torques "
+                                     f"only, so this component must be 0, got {_show(data['loads'][i]['value'][j])}")
     return Scene(name, directory, params, bodies, planar, motion, initial, gravity, loads, outputs, simulation,
                  opt, text)
 
@@ -217,7 +278,7 @@ def _body(r: Reader, directory: Path) -> BodySpec:
         src["points"] = {k: pts.number(k, min=0, max=src["length"]) for k in list(pts.data)}
         for k in src["points"]:
             if not (isinstance(k, str) and k.isidentifier()):
-                raise SceneError(f"{pts.path}.{k}: point names must be identifiers")
+                raise SceneError(f"{pts.path}.{k}: point names must be identifiers, got {k!r}")
     elif kind == "lumped":
         masses = [check_number(m, f"{s.path}.masses[{i}]", min_exclusive=0)
                   for i, m in enumerate(s.seq("masses", min_length=2))]
@@ -262,10 +323,18 @@ def _body(r: Reader, directory: Path) -> BodySpec:
         for key in ("file", "mass", "stiffness", "nodes"):
             if s.has(key):
                 src[key] = _scene_file(s, key, directory)
-        if "file" not in src and not all(k in src for k in ("mass", "stiffness", "nodes")):
-            raise SceneError(f"{s.path}: give file (an .npz), or mass, stiffness and nodes files")
+        given = [k for k in ("mass", "stiffness", "nodes") if k in src]
+        if "file" in src and given:
+            raise SceneError(f"{s.path}: give file (an .npz), or mass, stiffness and nodes files, not both, "
+                             f"got file and {', '.join(given)}")
+        if "file" not in src and len(given) != 3:
+            raise SceneError(f"{s.path}: give file (an .npz), or mass, stiffness and nodes files, got "
+                             f"{', '.join(given) or 'none of them'}")
         pts = s.sub("points", {})
         src["points"] = {k: pts.number(k, min=0, integer=True) for k in list(pts.data)}
+        for k in src["points"]:
+            if not (isinstance(k, str) and k.isidentifier()):
+                raise SceneError(f"{pts.path}.{k}: point names must be identifiers, got {k!r}")
     frame = r.string("frame", "attached", choices=FRAMES)
     damping = r.number("damping_ratio", 0.0, min=0, max=10)
     if frame == "free_modes" and (kind == "beam" and src["ends"] != "free-free"
@@ -294,6 +363,8 @@ def _scene_file(s: Reader, key: str, directory: Path) -> Path:
     full = directory / p
     if not full.is_file():
         raise s.error(key, f"file not found: {rel!r} (relative to {directory})")
+    if not full.resolve().is_relative_to(directory.resolve()):
+        raise s.error(key, f"must lie under the scene's directory (a symbolic link leads outside), got {rel!r}")
     return full
 
 

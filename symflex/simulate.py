@@ -97,9 +97,12 @@ def integrate(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndar
     common = {"max_num_steps": options.max_num_steps}
     if options.method == "idas":
         dae = model.function("dae")
-        opts = dict(common, reltol=options.rtol, abstol=options.atol, suppress_algebraic=True)
-        integ = ca.integrator("sim", "idas", dae, t0, tout, opts)
+        # consistent initial values from the model itself: z0 = (wdot, lambda), xdot0 = ode(x0, z0)
         z0 = model.consistent_z(t0, x0, p)
+        xdot0 = np.array(dae(t0, x0, z0, p, np.zeros(0))[0]).ravel()
+        opts = dict(common, reltol=options.rtol, abstol=options.atol, suppress_algebraic=True,
+                    calc_ic=False, init_xdot=list(xdot0))
+        integ = ca.integrator("sim", "idas", dae, t0, tout, opts)
         args = {"x0": x0, "z0": z0, "p": p}
     elif options.method == "cvodes":
         integ = ca.integrator("sim", "cvodes", model.function("ode"), t0, tout,

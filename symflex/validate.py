@@ -157,4 +157,4 @@ def check_expression(v: Any, path: str, names: Iterable[str]):
     try:
         return ex.parse(v, names)
     except ex.ExpressionError as e:
-        raise SceneError(f"{path}: {e}") from None
+        raise SceneError(f"{path}: {e}, got {_show(v)}") from None
