@@ -31,8 +31,6 @@ log = logging.getLogger(__name__)
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
 # generated file -> template (None: written by CasADi)
 TEMPLATES = {"{name}_model.h": "model.h.j2", "{name}_model.c": "model.c.j2", "Makefile": "Makefile.j2"}
-# functions whose Jacobian the integrators need
-JACOBIANS = ("dae", "ode")
 
 
 class BuildError(RuntimeError):
@@ -103,7 +101,7 @@ def function_table(model: CasadiModel) -> list[dict]:
     rows = []
     for key in sorted(model.functions):
         f = model.functions[key]
-        rows.append({"key": key, "c_name": f.name(),
+        rows.append({"key": key, "c_name": f.name(), "wrap": not key.startswith("jac_"),
                      "inputs": [{"name": f.name_in(i), "size": int(f.numel_in(i))} for i in range(f.n_in())],
                      "outputs": [{"name": f.name_out(i), "size": int(f.numel_out(i))} for i in range(f.n_out())],
                      "sz_arg": max(1, int(f.sz_arg())), "sz_res": max(1, int(f.sz_res())),
@@ -121,10 +119,7 @@ def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeB
     with tempfile.TemporaryDirectory(dir=directory, prefix=".gen.") as tmp:
         cg = ca.CodeGenerator(cname, {"with_header": True})
         for key in sorted(model.functions):
-            f = model.functions[key]
-            cg.add(f)
-            if key in JACOBIANS:
-                cg.add(f.jacobian())
+            cg.add(model.functions[key])
         cg.generate(tmp + os.sep)
         c_src = mark_unused_parameters(Path(tmp, cname).read_text())
         h_src = Path(tmp, f"{name}.h").read_text()

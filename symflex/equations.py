@@ -175,8 +175,6 @@ def derive(structure: Structure) -> BodyEquations:
     dTdeta = sp.Matrix([sp.diff(T, e) for e in eta])
     fe = Q - inv.K * eta + dTdeta if n else sp.zeros(0, 1)
     f = sp.Matrix([ft[a] for a in kept_v] + [fr[a] for a in kept_w] + list(fe)) - eta_rate
-    M = M.applyfunc(sp.expand)
-    f = f.applyfunc(lambda e: sp.collect(sp.expand(e), list(eta) + list(etad), evaluate=True))
     loads = tuple([F[a] for a in kept_v] + [tau[a] for a in kept_w] + list(Q))
 
     ax = structure.constraint_axes

@@ -18,7 +18,7 @@ outputs      t, x, p                                y
 ===========  ====================================  ===========================
 
 ``x = (q, w)``; ``z = (wdot, lambda)``; ``dae`` is the semi-explicit index-1
-form for IDAS (``alg = M wdot - f - B^T lambda``); ``ode`` solves it for
+form for IDAS (``alg = M wdot + B^T lambda - f``); ``ode`` solves it for
 CVODES and explicit Runge-Kutta.
 """
 
@@ -120,6 +120,31 @@ def _quat_rate(q, om):
     w, x, y, z = q[0], q[1], q[2], q[3]
     Xi = ca.vertcat(ca.horzcat(-x, -y, -z), ca.horzcat(w, -z, y), ca.horzcat(z, w, -x), ca.horzcat(-y, x, w))
     return 0.5 * (Xi @ om) + QUAT_GAIN * (1 - ca.dot(q, q)) * q
+
+
+def _jacobian_signature(f: ca.Function, blocks: dict, ins: list, sym) -> ca.Function:
+    """``jac_<f>`` with the signature of ``f.jacobian()`` (what ``casadi.external`` looks up),
+    holding the given (output, input) blocks; every other block is structurally zero."""
+    dummies = [sym.sym("out_" + f.name_out(k), ca.Sparsity(f.size1_out(k), f.size2_out(k))) for k in range(f.n_out())]
+    outs, names = [], []
+    for k in range(f.n_out()):
+        for i in range(f.n_in()):
+            names.append(f"jac_{f.name_out(k)}_{f.name_in(i)}")
+            outs.append(blocks.get((f.name_out(k), f.name_in(i)), sym(f.numel_out(k), f.numel_in(i))))
+    return ca.Function("jac_" + f.name(), ins + dummies, outs,
+                       [f.name_in(i) for i in range(f.n_in())] + ["out_" + f.name_out(k) for k in range(f.n_out())],
+                       names)
+
+
+def state_jacobian(f: ca.Function) -> ca.Function:
+    """The x and z blocks of the Jacobian of an SX DAE function (IDAS needs no t, p or u blocks,
+    whose code would grow with the length of the parameter vector)."""
+    ins = f.sx_in()
+    outs = f.call(ins)
+    blocks = {(f.name_out(k), f.name_in(i)): ca.jacobian(outs[k], ins[i])
+              for k in range(f.n_out()) for i in range(f.n_in())
+              if f.name_in(i) in ("x", "z") and f.numel_out(k) and f.numel_in(i)}
+    return _jacobian_signature(f, blocks, ins, ca.SX)
 
 
 def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
@@ -259,26 +284,40 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
     wdot = ca.SX.sym("wdot", nw)
     lam = ca.SX.sym("lambda", nl)
     z = ca.vertcat(wdot, lam)
-    alg = ca.vertcat(M @ wdot - f - B.T @ lam, B @ wdot + bias + BAUMGARTE * h)
+    alg = ca.vertcat(M @ wdot + B.T @ lam - f, B @ wdot + bias + BAUMGARTE * h)
     KKT = ca.blockcat([[M, B.T], [B, ca.SX(nl, nl)]])
     rhs = ca.vertcat(f, -bias - BAUMGARTE * h)
-    sol = ca.solve(KKT, rhs)
-    acc = sol[:nw]
     z_names = [f"d_{nm}" for nm in x_names[len(x_names) - nw:]] + [f"lambda_{a}" for a in st.constraint_axes]
 
     u = ca.SX.sym("u", 0)
     empty = ca.SX(0, 1)
     dae_io = (["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
-    zsym0 = ca.SX.sym("z", 0)
     fns = {
         "mass": ca.Function(f"{name}_mass", [t, x, p], [M], ["t", "x", "p"], ["M"]),
         "force": ca.Function(f"{name}_force", [t, x, p], [f], ["t", "x", "p"], ["f"]),
         "dae": ca.Function(f"{name}_dae", [t, x, z, p, u], [ca.vertcat(qdot, wdot), alg, empty, empty], *dae_io),
-        "ode": ca.Function(f"{name}_ode", [t, x, zsym0, p, u], [ca.vertcat(qdot, acc), empty, empty, empty], *dae_io),
-        "accel": ca.Function(f"{name}_accel", [t, x, p], [sol], ["t", "x", "p"], ["z"]),
     }
     if nl:
         fns["constraint"] = ca.Function(f"{name}_constraint", [t, x, p], [h, Bh], ["t", "x", "p"], ["h", "B"])
+    # The explicit forms solve M wdot = f numerically (sparse QR in the generated C), never symbolically:
+    # a symbolic inverse grows like n^3 in code size.
+    kkt = ca.Function(f"{name}_kkt", [t, x, p], [KKT, rhs, qdot], ["t", "x", "p"], ["K", "r", "qdot"])
+    tm, xm, pm = ca.MX.sym("t"), ca.MX.sym("x", x.numel()), ca.MX.sym("p", p.numel())
+    Km, rm, qdm = kkt(tm, xm, pm)
+    solm = ca.solve(Km, rm, "qr")
+    mx_empty = ca.MX(0, 1)
+    fns["ode"] = ca.Function(f"{name}_ode", [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)],
+                             [ca.vertcat(qdm, solm[:nw]), mx_empty, mx_empty, mx_empty], *dae_io)
+    fns["accel"] = ca.Function(f"{name}_accel", [tm, xm, pm], [solm], ["t", "x", "p"], ["z"])
+    fns["jac_dae"] = state_jacobian(fns["dae"])
+    # d(ode)/dx without differentiating through the solve: with K z = r and alg = K z - r,
+    # dz/dx = -K^-1 d(alg)/dx at z = K^-1 r. One SX Jacobian (that of the DAE) serves both.
+    alg_x = ca.Function(f"{name}_alg_x", [t, x, z, p], [ca.jacobian(alg, x), ca.jacobian(qdot, x)])
+    Jalg, Jq = alg_x(tm, xm, solm, pm)
+    Jsol = -ca.solve(Km, Jalg, "qr")
+    fns["jac_ode"] = _jacobian_signature(fns["ode"], {("ode", "x"): ca.vertcat(Jq, Jsol[:nw, :])},
+                                         [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)], ca.MX)
+    acc = ca.SX.sym("acc", nw)   # wdot, an input of the output function where reactions need it
 
     # outputs
     T = low(eqs.kinetic_energy)
@@ -330,8 +369,13 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
             raise ValueError(kd)
         ys.append(y)
         y_names.append(o.name)
-    fns["outputs"] = ca.Function(f"{name}_outputs", [t, x, p], [ca.vertcat(*ys) if ys else ca.SX(0, 1)],
-                                 ["t", "x", "p"], ["y"])
+    yv = ca.vertcat(*ys) if ys else ca.SX(0, 1)
+    if ca.depends_on(yv, acc):
+        core = ca.Function(f"{name}_outputs_core", [t, x, p, acc], [yv])
+        fns["outputs"] = ca.Function(f"{name}_outputs", [tm, xm, pm], [core(tm, xm, pm, solm[:nw])],
+                                     ["t", "x", "p"], ["y"])
+    else:
+        fns["outputs"] = ca.Function(f"{name}_outputs", [t, x, p], [yv], ["t", "x", "p"], ["y"])
     layout = Layout(kind, tuple(x_names), tuple(z_names), tuple(p_names), tuple(y_names),
                     q.numel(), nw, n, nl)
     return CasadiModel(name, layout, fns)

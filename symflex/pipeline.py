@@ -175,7 +175,9 @@ def generate(prep: Prepared, directory: Path, progress=None, eqs=None):
     timings["lower_s"] = time.perf_counter() - tic
     tic = time.perf_counter()
     say(f"generating C into {directory}")
-    manifest = {"digest": prep.digest, "symflex": __version__, "structure": prep.structure.key(),
+    import casadi as ca
+    manifest = {"digest": prep.digest, "symflex": __version__, "casadi": ca.__version__,
+                "structure": prep.structure.key(),
                 "opt_level": prep.scene.opt_level, "counts": eqs.counts, "scene": prep.scene.name}
     bundle = _generate(model, directory, manifest)
     timings["generate_s"] = time.perf_counter() - tic

@@ -135,7 +135,8 @@ def load_scene(path: str | Path) -> Scene:
     except OSError as e:
         raise SceneError(f"{path}: cannot read scene file ({e.strerror})") from None
     except UnicodeDecodeError as e:
-        raise SceneError(f"{path}: not a UTF-8 text file (byte {e.start}), got {_show(e.object[e.start:e.start + 8])}") from None
+        raise SceneError(f"{path}: not a UTF-8 text file (byte {e.start}), "
+                         f"got {_show(e.object[e.start:e.start + 8])}") from None
     return parse_scene(text, path.parent, default_name=path.stem)
 
 
@@ -174,8 +175,8 @@ def _check_keys(loader: _SafeLoader, root) -> None:
                                      f"{'list' if isinstance(k, yaml.SequenceNode) else 'mapping'} as a key")
                 key = loader.construct_object(k)
                 if key in first:
-                    raise SceneError(f"{_key_path(path, key)}: duplicate key (lines {first[key]} and {line}), "
-                                     f"got {key!r} twice")
+                    lines = f"line {line}" if first[key] == line else f"lines {first[key]} and {line}"
+                    raise SceneError(f"{_key_path(path, key)}: duplicate key ({lines}), got {key!r} twice")
                 first[key] = line
                 stack.append((v, _key_path(path, key)))
 
