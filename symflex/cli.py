@@ -66,12 +66,13 @@ def cmd_generate(args) -> int:
 
 
 def cmd_equations(args) -> int:
-    from .latex import write_equations
+    from .latex import counts_table, write_equations
     from .scene import load_scene
     scene = load_scene(args.scene)
     out = Path(args.out) if args.out else Path("out") / scene.name
     say = _progress(args.quiet)
-    files = write_equations(scene, args.frame, out, pdf=not args.no_pdf, progress=say)
+    files, counts = write_equations(scene, args.frame, out, pdf=not args.no_pdf, progress=say)
+    print(counts_table(counts))
     for f in files:
         print(f)
     return 0

@@ -69,7 +69,7 @@ def frame_context(eqs) -> dict:
             "zero_mass": sum(1 for e in M if e == 0), "size": M.shape[0]}
 
 
-def render(scene: Scene, frames: list[str], progress=None) -> str:
+def render(scene: Scene, frames: list[str], progress=None) -> tuple[str, dict]:
     from .equations import derive
     from .pipeline import prepare
     say = progress or (lambda msg: None)
@@ -79,16 +79,29 @@ def render(scene: Scene, frames: list[str], progress=None) -> str:
         say(f"deriving the {fr} frame")
         prep = prepare(sc)
         ctxs.append(frame_context(derive(prep.structure)))
-    keys = ["mass_matrix_nonzeros", "mass_matrix_ops", "forcing_ops", "constraint_ops", "total_ops", "parameters"]
-    return _env().get_template("equations.tex.j2").render(scene=scene.name, frames=ctxs, count_keys=keys)
+    text = _env().get_template("equations.tex.j2").render(scene=scene.name, frames=ctxs, count_keys=COUNT_KEYS)
+    return text, {c["frame"]: c["counts"] for c in ctxs}
 
 
-def write_equations(scene: Scene, frame: str | None, out: Path, pdf: bool = True, progress=None) -> list[Path]:
+COUNT_KEYS = ["mass_matrix_nonzeros", "mass_matrix_ops", "forcing_ops", "constraint_ops", "total_ops", "parameters"]
+
+
+def counts_table(counts: dict) -> str:
+    """A plain-text table of operation counts, frames side by side."""
+    frames = list(counts)
+    lines = ["quantity".ljust(22) + "".join(f.rjust(12) for f in frames)]
+    for k in COUNT_KEYS:
+        lines.append(k.replace("_", " ").ljust(22) + "".join(str(counts[f][k]).rjust(12) for f in frames))
+    return "\n".join(lines)
+
+
+def write_equations(scene: Scene, frame: str | None, out: Path, pdf: bool = True,
+                    progress=None) -> tuple[list[Path], dict]:
     frame = frame or scene.body.frame
     if frame != "all" and frame not in FRAMES:
         raise ValueError(f"--frame: must be one of {', '.join(FRAMES)} or all, got {frame!r}")
     frames = list(FRAMES) if frame == "all" else [frame]
-    text = render(scene, frames, progress)
+    text, counts = render(scene, frames, progress)
     out = Path(out)
     tex = out / f"equations_{frame}.tex"
     write_atomic(tex, text)
@@ -104,4 +117,4 @@ def write_equations(scene: Scene, frame: str | None, out: Path, pdf: bool = True
                 files.append(target)
             else:
                 log.warning("pdflatex failed; the .tex is still written: %s", proc.stdout[-1500:])
-    return files
+    return files, counts

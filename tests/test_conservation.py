@@ -261,16 +261,17 @@ def test_setup_covers_100_periods_and_outputs_are_particle_sums(body):
 
 
 # (body, integrator): (energy bound, momentum bound) at rtol 1e-10, atol 1e-12.
-# Measured drifts (energy / P / H) in the comments; bounds are ~2x the measured drift.
-# The 1e-8 target is met by the momenta (narrowly, 8.4e-9 and 9.4e-9, for the attached
-# lumped body, which gets 2e-8), never by the energy.
+# Measured drifts (energy / P / H) in the comments, as ranges over two library revisions
+# (changes in the generated code's rounding move them by up to 2x). Bounds are ~2x the
+# largest measured drift. The 1e-8 target is met by the momenta except the attached
+# lumped body's H (8e-9 .. 1.7e-8, bound 4e-8); it is never met by the energy.
 CASES = {
-    ("beam", "idas"): (2e-7, 1e-8),               # 1.04e-7 / (P = 0) / 1.8e-11
-    ("beam", "cvodes"): (1e-6, 1e-8),             # 5.3e-7  / (P = 0) / 6.0e-11
-    ("lumped_attached", "idas"): (2e-7, 2e-8),    # 8.0e-8  / 3.0e-9  / 8.4e-9
-    ("lumped_attached", "cvodes"): (3e-7, 2e-8),  # 1.24e-7 / 3.8e-9  / 9.4e-9
-    ("lumped_buckens", "idas"): (5e-7, 1e-8),     # 2.4e-7  / 3.6e-12 / 5.8e-10
-    ("lumped_buckens", "cvodes"): (8e-7, 1e-8),   # 3.8e-7  / 3.5e-12 / 3.6e-10
+    ("beam", "idas"): (2e-7, 1e-8),               # 5.4e-8 .. 1.04e-7 / (P = 0) / 1.8e-11
+    ("beam", "cvodes"): (1e-6, 1e-8),             # 5.3e-7            / (P = 0) / 6.0e-11
+    ("lumped_attached", "idas"): (2e-7, 4e-8),    # 7.8e-8 .. 8.0e-8  / 3.0e-9 .. 4.9e-9 / 8.4e-9 .. 1.56e-8
+    ("lumped_attached", "cvodes"): (3e-7, 4e-8),  # 1.25e-7           / 3.8e-9 .. 6.6e-9 / 9.4e-9 .. 1.73e-8
+    ("lumped_buckens", "idas"): (5e-7, 1e-8),     # 2.4e-7            / 5e-12            / 5.8e-10 .. 8.5e-10
+    ("lumped_buckens", "cvodes"): (8e-7, 1e-8),   # 3.8e-7            / 3.5e-12          / 3.6e-10
 }
 
 
@@ -287,8 +288,9 @@ def test_conservation_at_rtol_1e_10(body, integrator):
 # (rtol, atol) at which the 1e-8 target holds for every quantity. IDAS fails with
 # IDA_CONV_FAIL on the beam for any atol <= 1e-14 (see the report), so the beam gets
 # atol 1e-13 there; the lumped bodies need atol 1e-14 (their modal coordinates are ~1e-2).
-# Measured energy drift: idas 2.7e-9 (beam), 5.4e-10 / 3.5e-9 (lumped attached / buckens);
-# cvodes 2.9e-10, 3.8e-10, 1.0e-9. Momenta <= 3.3e-11.
+# Measured energy drift: idas 2.5e-9 .. 2.7e-9 (beam), 5.2e-10 (lumped attached),
+# 2.2e-9 .. 3.5e-9 (lumped buckens); cvodes 2.9e-10 .. 2.0e-9, 3.8e-10 .. 4.3e-10,
+# 1.0e-9 .. 1.1e-9. Momenta <= 5e-11.
 TIGHT = {"idas": {"beam": (1e-13, 1e-13), "lumped_attached": (1e-13, 1e-14), "lumped_buckens": (1e-13, 1e-14)},
          "cvodes": {b: (1e-13, 1e-15) for b in BODIES}}
 
