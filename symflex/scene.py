@@ -21,7 +21,7 @@ from .frames import FRAMES
 from .validate import Reader, SceneError, _show, check_number, check_seq
 
 SOURCES = ("beam", "lumped", "fe")
-INTEGRATORS = ("idas", "cvodes", "rk")
+INTEGRATORS = ("idas", "cvodes", "adams", "rk")  # adams: CVODES with Adams-Moulton
 OUTPUT_KINDS = {
     # kind: (needs component, needs point, needs points, needs mode)
     "energy": (False, False, False, False),

@@ -20,6 +20,9 @@ from .model import Layout
 log = logging.getLogger(__name__)
 
 
+Z_ATOL = 1e-10  # absolute tolerance of IDAS's algebraic variables (Newton test only)
+
+
 class SimulationError(RuntimeError):
     """The integrator failed; the message says where and why."""
 
@@ -28,7 +31,7 @@ class SimulationError(RuntimeError):
 class Options:
     """Integrator choice and tolerances (see docs/scenes.md, ``simulation``)."""
 
-    method: str = "idas"
+    method: str = "idas"     # idas | cvodes (BDF) | adams (CVODES Adams-Moulton) | rk (fixed-step RK4)
     rtol: float = 1e-8
     atol: float = 1e-10
     rk_steps: int = 10
@@ -100,20 +103,24 @@ def integrate(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndar
         # consistent initial values from the model itself: z0 = (wdot, lambda), xdot0 = ode(x0, z0)
         z0 = model.consistent_z(t0, x0, p)
         xdot0 = np.array(dae(t0, x0, z0, p, np.zeros(0))[0]).ravel()
-        opts = dict(common, reltol=options.rtol, abstol=options.atol, suppress_algebraic=True,
-                    calc_ic=False, init_xdot=list(xdot0))
+        # z (accelerations, multipliers) is kept out of the error test; its own absolute
+        # tolerance only sets the Newton convergence test and must stay above round-off
+        nz = len(z0)
+        opts = dict(common, reltol=options.rtol, suppress_algebraic=True, calc_ic=False, init_xdot=list(xdot0),
+                    abstolv=[options.atol] * len(x0) + [max(options.atol, Z_ATOL)] * nz)
         integ = ca.integrator("sim", "idas", dae, t0, tout, opts)
         args = {"x0": x0, "z0": z0, "p": p}
-    elif options.method == "cvodes":
+    elif options.method in ("cvodes", "adams"):
+        lmm = "adams" if options.method == "adams" else "bdf"
         integ = ca.integrator("sim", "cvodes", model.function("ode"), t0, tout,
-                              dict(common, reltol=options.rtol, abstol=options.atol))
+                              dict(common, reltol=options.rtol, abstol=options.atol, linear_multistep_method=lmm))
         args = {"x0": x0, "p": p}
     elif options.method == "rk":
         integ = ca.integrator("sim", "rk", model.function("ode"), t0, tout,
                               {"number_of_finite_elements": options.rk_steps})
         args = {"x0": x0, "p": p}
     else:
-        raise ValueError(f"simulation.integrator: must be idas, cvodes or rk, got {options.method!r}")
+        raise ValueError(f"simulation.integrator: must be idas, cvodes, adams or rk, got {options.method!r}")
     tic = time.perf_counter()
     try:
         res = integ(**args)

@@ -10,7 +10,9 @@ Drift = max_t |y(t) - y(0)| / scale; scale = |E(0)| for the energy, |P(0)| and
 run covers >= 100 periods of the body's lowest mode (checked here from an
 independent frequency computation).
 
-What was found (see the report): at rtol 1e-10, atol 1e-12 the library's BDF
+The 1e-8 target at rtol 1e-10 is met by CVODES' Adams method on every body
+(test_adams_meets_1e_8_at_rtol_1e_10). What was found for the BDF methods: at
+rtol 1e-10, atol 1e-12 the library's BDF
 integrators (IDAS, CVODES) do NOT reach a 1e-8 energy drift on these bodies
 (measured 8e-8 .. 5e-7): the energy decays linearly in time, the numerical
 dissipation of the elastic vibration by BDF. The compiled equations themselves
@@ -285,8 +287,24 @@ def test_conservation_at_rtol_1e_10(body, integrator):
         assert d["P"] <= mom_bound, d
 
 
-# (rtol, atol) at which the 1e-8 target holds for every quantity. IDAS fails with
-# IDA_CONV_FAIL on the beam for any atol <= 1e-14 (see the report), so the beam gets
+@pytest.mark.parametrize("body", list(BODIES))
+def test_adams_meets_1e_8_at_rtol_1e_10(body):
+    """The target: relative drift <= 1e-8 at rtol 1e-10 over >= 100 periods of the lowest mode.
+
+    CVODES' Adams-Moulton method (simulation.integrator: adams) does not damp the
+    elastic vibration the way BDF does; measured energy / P / H drift at atol 1e-13:
+    beam 7.8e-10 / - / 5.8e-12, lumped attached 1.2e-9 / 1.3e-9 / 6.3e-9,
+    lumped buckens 1.6e-9 / 4.2e-11 / 7.7e-10.
+    """
+    d = drifts(run(body, "adams", 1e-10, 1e-13).result)
+    assert d["energy"] <= 1e-8, d
+    assert d["H"] <= 1e-8, d
+    if body != "beam":
+        assert d["P"] <= 1e-8, d
+
+
+# (rtol, atol) at which the 1e-8 target holds for every quantity with BDF. IDAS failed with
+# IDA_CONV_FAIL on the beam for atol <= 1e-14 before simulate.Z_ATOL existed; the beam gets
 # atol 1e-13 there; the lumped bodies need atol 1e-14 (their modal coordinates are ~1e-2).
 # Measured energy drift: idas 2.5e-9 .. 2.7e-9 (beam), 5.2e-10 (lumped attached),
 # 2.2e-9 .. 3.5e-9 (lumped buckens); cvodes 2.9e-10 .. 2.0e-9, 3.8e-10 .. 4.3e-10,
