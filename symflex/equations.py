@@ -44,12 +44,13 @@ class SymbolicInvariants:
     Me: sp.Matrix
     K: sp.Matrix
     params: tuple  # (name, Symbol) pairs actually free
+    S2: dict = None  # (i, j) -> 3-vector, symmetric; None without second-order shapes
 
 
 def symbolic_invariants(structure: Structure) -> SymbolicInvariants:
     n = structure.n_modes
     vals, params = {}, []
-    for name, group, idx in invariant_entries(n):
+    for name, group, idx in invariant_entries(n, structure.second_order):
         forced = forced_value(structure, name, group, idx)
         if forced is None:
             s = sp.Symbol(name, real=True)
@@ -79,7 +80,11 @@ def symbolic_invariants(structure: Structure) -> SymbolicInvariants:
             G[(i, j)] = sp.zeros(3, 1)
     Me = sp.Matrix(n, n, lambda i, j: vals[("Me", (min(i, j), max(i, j)))])
     K = sp.Matrix(n, n, lambda i, j: vals[("K", (min(i, j), max(i, j)))])
-    return SymbolicInvariants(vals[("m", ())], c0, S, symt("J0"), J1, J2, alpha, G, Me, K, tuple(params))
+    S2 = None
+    if structure.second_order:
+        S2 = {(i, j): sp.Matrix([vals[("S2", (min(i, j), max(i, j), a))] for a in range(3)])
+              for i in range(n) for j in range(n)}
+    return SymbolicInvariants(vals[("m", ())], c0, S, symt("J0"), J1, J2, alpha, G, Me, K, tuple(params), S2)
 
 
 # ---------------------------------------------------------------------------
@@ -122,6 +127,8 @@ class BodyEquations:
     constraint_jacobian: sp.Matrix
     constraint_bias: sp.Matrix
     invariants: SymbolicInvariants
+    first_moment: sp.Matrix = None        # c(eta)
+    modal_first_moment: sp.Matrix = None  # S_eff(eta) = dc/deta
     counts: dict = field(default_factory=dict)
 
     @property
@@ -151,14 +158,19 @@ def derive(structure: Structure) -> BodyEquations:
         kept_v, kept_w = (0, 1, 2), (0, 1, 2)
 
     c = inv.c0 + inv.S * eta
+    S_eff = inv.S
+    if inv.S2 is not None:  # second-order shapes: c gains S2 terms, and dc/dt = S_eff(eta) etadot
+        c += sum((inv.S2[(i, j)] * eta[i] * eta[j] for i in range(n) for j in range(n)), sp.zeros(3, 1))
+        S_eff = inv.S + sp.Matrix.hstack(*[sum((2 * inv.S2[(i, j)] * eta[i] for i in range(n)), sp.zeros(3, 1))
+                                           for j in range(n)])
     J = inv.J0 + sum((inv.J1[i] * eta[i] for i in range(n)), sp.zeros(3, 3))
     J += sum((inv.J2[(i, j)] * eta[i] * eta[j] for i in range(n) for j in range(n)), sp.zeros(3, 3))
     Gam = sp.Matrix.hstack(*[inv.alpha[:, k] + sum((inv.G[(mm, k)] * eta[mm] for mm in range(n)), sp.zeros(3, 1))
                              for k in range(n)]) if n else sp.zeros(3, 0)
 
-    P = inv.m * v + _cross(om, c) + inv.S * etad
+    P = inv.m * v + _cross(om, c) + S_eff * etad
     H = _cross(c, v) + J * om + Gam * etad
-    p_eta = inv.S.T * v + Gam.T * om + inv.Me * etad
+    p_eta = S_eff.T * v + Gam.T * om + inv.Me * etad
     T = (v.dot(P) + om.dot(H) + etad.dot(p_eta)) / 2  # T = 1/2 w . dT/dw, T quadratic in w
     U = (eta.T * inv.K * eta)[0, 0] / 2 if n else sp.Integer(0)
 
@@ -186,7 +198,7 @@ def derive(structure: Structure) -> BodyEquations:
         h, Bh, bias = sp.zeros(0, 1), sp.zeros(0, n), sp.zeros(0, 1)
 
     eqs = BodyEquations(structure, tuple(w_syms), tuple(eta), vfull, wfull, etad, loads, M, f, T, U, P, H,
-                        h, Bh, bias, inv)
+                        h, Bh, bias, inv, c, S_eff)
     object.__setattr__(eqs, "counts", count_operations(eqs))
     return eqs
 

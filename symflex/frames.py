@@ -171,6 +171,8 @@ def transform_body(body: ModalBody, frame: str, rotation_axes: tuple[int, ...] =
     body = shift_to_centroid(body)
     if frame == "centroidal":
         return body, ()
+    if body.second_order is not None:
+        raise ValueError(f"geometric stiffening (second-order shapes) needs frame attached or centroidal, got {frame}")
     if frame == "tisserand":
         body = remove_rigid(body, translations=True, rotations=False)
         return add_rotation_modes(body, rotation_axes)

@@ -38,6 +38,10 @@ class Invariants:
     G : (n, n, 3) G[m, k] = integral(psi_m x psi_k dm), G[m, k] = -G[k, m].
     Me : (n, n) modal mass.
     K : (n, n) modal stiffness.
+    S2 : optional (n, n, 3) second-order first moments, S2[i, j] =
+        1/2 integral(psi2_ij dm), so that c(eta) = c0 + S eta + sum S2_ij eta_i eta_j;
+        J2 then also holds the first-order inertia change of the second-order
+        shapes (this is what carries geometric stiffening).
     """
 
     mass: float
@@ -50,10 +54,15 @@ class Invariants:
     G: np.ndarray
     Me: np.ndarray
     K: np.ndarray
+    S2: np.ndarray | None = None
 
     @property
     def n_modes(self) -> int:
         return int(self.Me.shape[0])
+
+    @property
+    def second_order(self) -> bool:
+        return self.S2 is not None
 
 
 def _sym3(a: np.ndarray) -> np.ndarray:
@@ -87,10 +96,24 @@ def compute_invariants(body: ModalBody) -> Invariants:
     alpha = np.einsum("abc,ibc->ai", EPS, C)
     G = np.einsum("abc,ijbc->ija", EPS, D)
     G = 0.5 * (G - G.transpose(1, 0, 2))
+    S2 = None
+    if body.second_order is not None:
+        psi2 = np.asarray(body.second_order, dtype=float)                  # (n, n, N, 3)
+        Mp2 = np.einsum("pq,ijqb->ijpb", Ms, psi2) if not sp.issparse(Ms) else \
+            np.stack([np.stack([Ms @ psi2[i, j] for j in range(n)]) for i in range(n)])
+        S2 = 0.5 * Mp2.sum(axis=2)                                          # 1/2 int psi2 dm
+        C2 = np.einsum("pa,ijpb->ijab", r, Mp2)                            # int r_a psi2_ijb dm
+        trC2 = np.trace(C2, axis1=2, axis2=3)
+        J2 = J2 + 0.5 * (2.0 * trC2[:, :, None, None] * I3 - C2 - np.swapaxes(C2, 2, 3))
+        alpha2 = np.einsum("abc,ijbc->ija", EPS, C2)
+        scale = max(np.abs(C2).max(), 1e-300)
+        if np.abs(alpha2).max() > 1e-9 * scale:
+            raise ValueError(f"{body.name}: second-order shapes with integral(r x psi2 dm) != 0 are not supported "
+                             "(only straight beams along x)")
     Me = body.modal_mass if body.modal_mass is not None else trD
     Me = 0.5 * (Me + Me.T)
     K = 0.5 * (body.stiffness + body.stiffness.T)
-    inv = Invariants(mass=m, c0=c0, S=S, J0=J0, J1=J1, J2=J2, alpha=alpha, G=G, Me=Me, K=K)
+    inv = Invariants(mass=m, c0=c0, S=S, J0=J0, J1=J1, J2=J2, alpha=alpha, G=G, Me=Me, K=K, S2=S2)
     check_invariants(inv, body.name)
     return inv
 
@@ -135,8 +158,9 @@ def check_invariants(inv: Invariants, name: str = "body") -> None:
 def kinetic_energy(inv: Invariants, v, omega, eta, etadot) -> float:
     """T of eq. (2.18) from the invariants (a numeric reference, no sympy)."""
     v, omega, eta, etadot = (np.asarray(a, dtype=float) for a in (v, omega, eta, etadot))
-    c = inv.c0 + inv.S @ eta
+    S_eff = inv.S if inv.S2 is None else inv.S + 2.0 * np.einsum("i,ija->aj", eta, inv.S2)
+    c = inv.c0 + inv.S @ eta + (0.0 if inv.S2 is None else np.einsum("i,j,ija->a", eta, eta, inv.S2))
     J = inv.J0 + np.einsum("i,iab->ab", eta, inv.J1) + np.einsum("i,j,ijab->ab", eta, eta, inv.J2)
     Gam = inv.alpha + np.einsum("m,mka->ak", eta, inv.G)
-    return float(0.5 * inv.mass * v @ v + v @ np.cross(omega, c) + v @ (inv.S @ etadot)
+    return float(0.5 * inv.mass * v @ v + v @ np.cross(omega, c) + v @ (S_eff @ etadot)
                  + 0.5 * omega @ J @ omega + omega @ (Gam @ etadot) + 0.5 * etadot @ inv.Me @ etadot)

@@ -30,6 +30,7 @@ class Structure:
     planar : motion restricted to the xy plane (v_z = omega_x = omega_y = 0).
     zeros : names of invariant entries that are structurally zero for this body.
     constraint_axes : axes of the Tisserand condition (empty otherwise).
+    second_order : the body carries second-order shapes (geometric stiffening).
     """
 
     n_modes: int
@@ -37,16 +38,18 @@ class Structure:
     planar: bool = False
     zeros: frozenset = frozenset()
     constraint_axes: tuple = ()
+    second_order: bool = False
 
     def key(self) -> dict:
         return {"n_modes": self.n_modes, "frame": self.frame, "planar": self.planar,
-                "zeros": sorted(self.zeros), "constraint_axes": list(self.constraint_axes)}
+                "zeros": sorted(self.zeros), "constraint_axes": list(self.constraint_axes),
+                "second_order": self.second_order}
 
 
 # ---------------------------------------------------------------------------
 # invariant entries: names, numeric values, symbols
 # ---------------------------------------------------------------------------
-def invariant_entries(n: int) -> list[tuple[str, str, tuple]]:
+def invariant_entries(n: int, second_order: bool = False) -> list[tuple[str, str, tuple]]:
     """All scalar invariant entries as (name, group, index) in a fixed order.
 
     Symmetric tensors list their upper triangle; G lists m < k; Me and K
@@ -63,6 +66,8 @@ def invariant_entries(n: int) -> list[tuple[str, str, tuple]]:
     out += [(f"G_{i+1}_{j+1}_{AX[a]}", "G", (i, j, a)) for i in range(n) for j in range(i + 1, n) for a in range(3)]
     out += [(f"Me_{i+1}_{j+1}", "Me", (i, j)) for i in range(n) for j in range(i, n)]
     out += [(f"K_{i+1}_{j+1}", "K", (i, j)) for i in range(n) for j in range(i, n)]
+    if second_order:
+        out += [(f"S2_{i+1}_{j+1}_{AX[a]}", "S2", (i, j, a)) for i in range(n) for j in range(i, n) for a in range(3)]
     return out
 
 
@@ -70,7 +75,9 @@ def numeric_entries(inv: Invariants) -> dict[str, float]:
     """Invariant entries by name (see :func:`invariant_entries`)."""
     arrays = {"m": np.array(inv.mass), "c0": inv.c0, "S": inv.S, "J0": inv.J0, "J1": inv.J1,
               "J2": inv.J2, "alpha": inv.alpha, "G": inv.G, "Me": inv.Me, "K": inv.K}
-    return {name: float(arrays[g][idx]) for name, g, idx in invariant_entries(inv.n_modes)}
+    if inv.second_order:
+        arrays["S2"] = inv.S2
+    return {name: float(arrays[g][idx]) for name, g, idx in invariant_entries(inv.n_modes, inv.second_order)}
 
 
 def zero_pattern(inv: Invariants, rtol: float = 1e-11) -> frozenset:
@@ -80,9 +87,10 @@ def zero_pattern(inv: Invariants, rtol: float = 1e-11) -> frozenset:
     psiref = np.sqrt(max(np.diag(inv.Me).max(initial=0.0), 1e-300) / m)
     ref = {"m": m, "c0": m * Lref, "S": m * psiref, "J0": m * Lref**2, "J1": m * Lref * psiref,
            "J2": m * psiref**2, "alpha": m * Lref * psiref, "G": m * psiref**2,
-           "Me": max(np.abs(inv.Me).max(initial=0.0), 1e-300), "K": max(np.abs(inv.K).max(initial=0.0), 1e-300)}
+           "S2": m * psiref**2, "Me": max(np.abs(inv.Me).max(initial=0.0), 1e-300), "K": max(np.abs(inv.K).max(initial=0.0), 1e-300)}
     vals = numeric_entries(inv)
-    return frozenset(name for name, g, _ in invariant_entries(inv.n_modes) if abs(vals[name]) <= rtol * ref[g])
+    return frozenset(name for name, g, _ in invariant_entries(inv.n_modes, inv.second_order)
+                     if abs(vals[name]) <= rtol * ref[g])
 
 
 def _forced_value(structure: Structure, name: str, group: str, idx: tuple):
@@ -95,7 +103,7 @@ def _forced_value(structure: Structure, name: str, group: str, idx: tuple):
     if group == "K" and fc.diagonal_stiffness and idx[0] != idx[1]:
         return 0
     if structure.planar:
-        if group in ("c0", "S") and idx[0] == 2:
+        if group in ("c0", "S") and idx[0] == 2 or group == "S2" and idx[-1] == 2:
             return 0
         if group in ("alpha", "G") and idx[-1 if group == "G" else 0] != 2:
             return 0
@@ -108,7 +116,7 @@ def _forced_value(structure: Structure, name: str, group: str, idx: tuple):
 
 def free_entries(structure: Structure) -> list[str]:
     """Names of the invariant entries that stay symbolic (the parameter layout)."""
-    return [name for name, g, idx in invariant_entries(structure.n_modes)
+    return [name for name, g, idx in invariant_entries(structure.n_modes, structure.second_order)
             if _forced_value(structure, name, g, idx) is None]
 
 

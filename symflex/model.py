@@ -217,8 +217,8 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
     # loads in body components
     low = Lowering(env)
     inv = eqs.invariants
-    c_eta = low(inv.c0 + inv.S * sp.Matrix(eqs.eta)) if n else low(inv.c0)
-    S_num = low(inv.S) if n else ca.SX(3, 0)
+    c_eta = low(eqs.first_moment)
+    S_num = low(eqs.modal_first_moment) if n else ca.SX(3, 0)
     F = ca.SX.zeros(3)
     tau = ca.SX.zeros(3)
     Q = ca.SX.zeros(n)

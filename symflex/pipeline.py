@@ -87,6 +87,16 @@ def _check_points(body: ModalBody, scene: Scene) -> None:
                              f"{', '.join(sorted(body.points))}")
 
 
+def _check_mode_counts(scene: Scene, n: int) -> None:
+    for key in ("modes", "mode_rates"):
+        vals = getattr(scene.initial, key)
+        if len(vals) > n:
+            raise SceneError(f"initial.{key}: the body has {n} modes, got {len(vals)} values")
+    for o in scene.outputs:
+        if o.kind == "modal" and o.mode > n:
+            raise SceneError(f"outputs.{o.name}.mode: the body has {n} modes, got {o.mode}")
+
+
 def content_digest(scene: Scene, structure: Structure, opt_level: str | None = None) -> str:
     """Hash of everything that shapes the generated code."""
     import casadi as ca
@@ -121,7 +131,9 @@ def prepare(scene: Scene) -> Prepared:
     if spec.frame == "tisserand" and not caxes:
         raise SceneError("bodies[0].frame: tisserand needs a body with rotational inertia in its nodes")
     _check_points(body, scene)
-    structure = Structure(inv.n_modes, spec.frame, scene.planar, zero_pattern(inv), tuple(caxes))
+    _check_mode_counts(scene, inv.n_modes - len(caxes))
+    structure = Structure(inv.n_modes, spec.frame, scene.planar, zero_pattern(inv), tuple(caxes),
+                          inv.second_order)
     if not scene.planar and scene.motion.kind == "free":
         ev = np.linalg.eigvalsh(inv.J0)
         if ev.min() <= 1e-10 * ev.max():

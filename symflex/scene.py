@@ -274,7 +274,11 @@ def _body(r: Reader, directory: Path) -> BodySpec:
                    Iz=s.number("Iz", Iy, min_exclusive=0),
                    ends=s.string("ends", "free-free", choices=("clamped-free", "free-free", "pinned-free")),
                    planes=tuple(_planes(s)), n_modes=s.number("modes", 4, min=0, max=40, integer=True),
-                   axial_modes=s.number("axial_modes", 0, min=0, max=20, integer=True))
+                   axial_modes=s.number("axial_modes", 0, min=0, max=20, integer=True),
+                   geometric_stiffening=s.boolean("geometric_stiffening", False))
+        if src["geometric_stiffening"] and src["ends"] == "free-free":
+            raise s.error("geometric_stiffening", "needs ends clamped-free or pinned-free (a root that does not "
+                                                   "move axially), got ends free-free")
         pts = s.sub("points", {})
         src["points"] = {k: pts.number(k, min=0, max=src["length"]) for k in list(pts.data)}
         for k in src["points"]:

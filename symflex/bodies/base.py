@@ -58,6 +58,10 @@ class ModalBody:
     points : named material points.
     frequencies_hz : natural frequencies the source computed for its modes
         (for reports; the equations use ``stiffness`` and the mass form).
+    second_order : optional (n, n, N, 3) second-order shape functions psi2_ij,
+        symmetric in (i, j): the displacement is u = sum psi_i eta_i +
+        1/2 sum psi2_ij eta_i eta_j. For a beam, the axial foreshortening
+        -1/2 int_0^x (v'^2 + w'^2) that gives geometric (centrifugal) stiffening.
     source : short description of where the body came from.
     """
 
@@ -71,6 +75,7 @@ class ModalBody:
     points: dict[str, MaterialPoint] = field(default_factory=dict)
     frequencies_hz: np.ndarray | None = None
     source: str = ""
+    second_order: np.ndarray | None = None
 
     @property
     def n_modes(self) -> int:

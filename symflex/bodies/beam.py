@@ -184,8 +184,27 @@ def _axial_shape(ends: str, k: int, xi: np.ndarray):
     return c * np.sin(lam * xi), c * lam * np.cos(lam * xi), -c * lam**2 * np.sin(lam * xi)
 
 
+def _foreshortening(cat, ends, xi, L, n_gauss=24):
+    """psi2[i, j, q] = -e_x int_0^{x_q} (slope_i . slope_j) dx at the nodes xi_q (unit interval)."""
+    n, N = len(cat), xi.size
+    g, gw = np.polynomial.legendre.leggauss(n_gauss)
+    # Gauss points on [0, xi_q] for every node: (N, n_gauss)
+    s = 0.5 * xi[:, None] * (g[None, :] + 1.0)
+    sw = 0.5 * xi[:, None] * gw[None, :]
+    slopes = np.zeros((n, N, n_gauss, 2))  # d/dx of y and z displacement
+    for i, (_, _, k, kind, _, _) in enumerate(cat):
+        if kind in ("y", "z"):
+            _, dphi, _ = beam_shape(ends, k, s.ravel())
+            slopes[i, :, :, 0 if kind == "y" else 1] = dphi.reshape(N, n_gauss) / L
+    # int_0^{x_q} f dx = L * int_0^{xi_q} f dxi
+    I = L * np.einsum("iqgc,jqgc,qg->ijq", slopes, slopes, sw)
+    psi2 = np.zeros((n, n, N, 3))
+    psi2[:, :, :, 0] = -I
+    return psi2
+
+
 def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=("y",),
-              n_modes=4, axial_modes=0, points=None, n_quad=None) -> ModalBody:
+              n_modes=4, axial_modes=0, points=None, n_quad=None, geometric_stiffening=False) -> ModalBody:
     """A uniform Euler-Bernoulli beam on the body x axis, with analytic modes.
 
     Parameters
@@ -212,6 +231,10 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
     n_quad : int, optional
         Total number of Gauss-Legendre nodes (segments of at most 16 points).
         The default resolves all modal integrals to about 1e-13.
+    geometric_stiffening : bool
+        Also return the second-order shape functions of the axial
+        foreshortening, psi2_ij(x) = -e_x int_0^x (v_i' v_j' + w_i' w_j') dxi
+        (clamped-free and pinned-free ends: the root does not move axially).
 
     Returns
     -------
@@ -326,6 +349,12 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
         for j, pname in enumerate(pts)
     }
     n_b = n_modes * len(planes)
+    second = None
+    if geometric_stiffening:
+        if ends == "free-free":
+            raise ValueError("geometric_stiffening: needs a root that does not move axially "
+                             "(ends clamped-free or pinned-free), got free-free")
+        second = _foreshortening(cat, ends, xi, L)
     body = ModalBody(
         name=name,
         nodes=nodes,
@@ -335,6 +364,7 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
         central_inertia=rho * L * np.diag([Iy + Iz, Iy, Iz]),
         points=material_points,
         frequencies_hz=np.array([c[0] for c in cat]),
+        second_order=second,
         source=(f"analytic Euler-Bernoulli beam, {ends}, L={L:g} m, "
                 f"{n_b} bending ({'+'.join(planes) or 'none'}) + {axial_modes} axial modes, {N} Gauss nodes"),
     )
