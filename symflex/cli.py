@@ -5,6 +5,7 @@
     symflex run [SCENE] [--out DIR]             derive, generate, build (or reuse), simulate
     symflex generate SCENE --out DIR             write the C project (and compile it with --compile)
     symflex equations SCENE [--frame F|all] [--out DIR]   LaTeX of the simplified equations
+    symflex modes SCENE [--out DIR]              natural frequencies about a steady motion, Campbell sweep
 """
 
 from __future__ import annotations
@@ -78,6 +79,20 @@ def cmd_equations(args) -> int:
     return 0
 
 
+def cmd_modes(args) -> int:
+    from .linearize import run_modes
+    from .scene import load_scene
+    scene = load_scene(args.scene)
+    out = Path(args.out) if args.out else Path("out") / scene.name
+    r = run_modes(scene, out, cache=args.cache, progress=_progress(args.quiet))
+    m = r["modes"]
+    for k, (f, z) in enumerate(zip(m.frequencies_hz[:scene.analysis.n_frequencies], m.damping_ratios), start=1):
+        print(f"  mode {k:3d}  {f: .9g} Hz  damping ratio {z: .3g}")
+    for f in r["files"].values():
+        print(f)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="symflex", description=__doc__.split("\n")[0])
     ap.add_argument("-v", "--verbose", action="store_true", help="log the library's steps")
@@ -103,6 +118,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--no-pdf", action="store_true", help="do not run pdflatex even if installed")
     e.add_argument("-q", "--quiet", action="store_true")
     e.set_defaults(func=cmd_equations)
+    mo = sub.add_parser("modes", help="natural frequencies about a steady motion (and a Campbell sweep)")
+    mo.add_argument("scene")
+    mo.add_argument("--out", help="output directory (default: out/<scene name>)")
+    mo.add_argument("--cache", help="build cache directory")
+    mo.add_argument("-q", "--quiet", action="store_true")
+    mo.set_defaults(func=cmd_modes)
     return ap
 
 

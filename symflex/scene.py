@@ -105,6 +105,17 @@ class Simulation:
 
 
 @dataclass(frozen=True)
+class Analysis:
+    """``symflex modes``: linearize at ``time``; optionally sweep a parameter (a Campbell diagram)."""
+
+    time: float | None = None          # default: simulation.t_end
+    n_frequencies: int = 6
+    sweep_parameter: str | None = None
+    sweep_values: tuple = ()
+    frequency_scale: float | None = None  # report omega * scale (dimensionless) instead of Hz
+
+
+@dataclass(frozen=True)
 class Scene:
     """A validated scene (see docs/scenes.md)."""
 
@@ -120,6 +131,7 @@ class Scene:
     outputs: tuple
     simulation: Simulation
     opt_level: str = "-O2"
+    analysis: Analysis = Analysis()
     text: str = field(default="", repr=False)
 
     @property
@@ -236,6 +248,7 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
     loads = tuple(_load(x, names) for x in r.items("loads", []))
     outputs = _outputs(r.sub("outputs", {}), motion, bodies[0])
     simulation = _simulation(r.sub("simulation", {}))
+    analysis = _analysis(r.sub("analysis", {}), params)
     bopt = r.sub("build", {})
     opt = bopt.string("optimization", "-O2", choices=("-O0", "-O1", "-O2", "-O3"))
     r.finish()
@@ -253,7 +266,7 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
                     raise SceneError(f"loads[{i}].value[{j}]: a planar scene takes in-plane forces and z torques "
                                      f"only, so this component must be 0, got {_show(data['loads'][i]['value'][j])}")
     return Scene(name, directory, params, bodies, planar, motion, initial, gravity, loads, outputs, simulation,
-                 opt, text)
+                 opt, analysis, text)
 
 
 def _body(r: Reader, directory: Path) -> BodySpec:
@@ -457,3 +470,22 @@ def _simulation(r: Reader) -> Simulation:
                       atol=r.number("atol", 1e-10, min_exclusive=0),
                       rk_steps=r.number("rk_steps", 10, min=1, max=100000, integer=True),
                       max_num_steps=r.number("max_num_steps", 100000, min=1, integer=True))
+
+
+def _analysis(r: Reader, params: dict) -> Analysis:
+    time = r.number("time", None, min=0)
+    nf = r.number("frequencies", 6, min=1, max=1000, integer=True)
+    scale = r.number("frequency_scale", None, min_exclusive=0)
+    if not r.has("sweep"):
+        return Analysis(time, nf, None, (), scale)
+    sw = r.sub("sweep")
+    par = sw.string("parameter")
+    if par not in params:
+        raise sw.error("parameter", f"must name a scene parameter ({', '.join(params) or 'none defined'}), got {par!r}")
+    if sw.has("values"):
+        vals = tuple(check_number(v, f"{sw.path}.values[{i}]") for i, v in enumerate(sw.seq("values", min_length=1)))
+    else:
+        a, b = sw.number("start"), sw.number("stop")
+        num = sw.number("num", 11, min=1, max=10000, integer=True)
+        vals = tuple(a + (b - a) * i / max(num - 1, 1) for i in range(num))
+    return Analysis(time, nf, par, vals, scale)
