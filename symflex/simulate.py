@@ -116,8 +116,9 @@ def integrate(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndar
                               dict(common, reltol=options.rtol, abstol=options.atol, linear_multistep_method=lmm))
         args = {"x0": x0, "p": p}
     elif options.method == "rk":
+        # CasADi counts finite elements over the whole horizon: rk_steps per output interval
         integ = ca.integrator("sim", "rk", model.function("ode"), t0, tout,
-                              {"number_of_finite_elements": options.rk_steps})
+                              {"number_of_finite_elements": options.rk_steps * len(tout)})
         args = {"x0": x0, "p": p}
     else:
         raise ValueError(f"simulation.integrator: must be idas, cvodes, adams or rk, got {options.method!r}")
@@ -127,6 +128,9 @@ def integrate(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndar
     except RuntimeError as e:
         raise SimulationError(f"{options.method} failed: {str(e).splitlines()[-1] if str(e) else e}") from None
     wall = time.perf_counter() - tic
+    if not np.all(np.isfinite(np.array(res["xf"]))):
+        raise SimulationError(f"{options.method} failed: the state became infinite or NaN "
+                              "(for rk: the step is too large for the stiffest mode; raise simulation.rk_steps)")
     xs = np.hstack([np.asarray(x0).reshape(-1, 1), np.array(res["xf"])]).T
     stats = _stats(integ, options.method)
     stats["wall_time_s"] = wall

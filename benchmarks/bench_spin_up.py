@@ -1,0 +1,83 @@
+"""Spin-up beam (examples/spin_up_beam.yaml: 4 modes, stiffened, 20 s): time and accuracy per integrator.
+
+Prints, for each integrator and tolerance, the median wall time of the
+integration over repeats, the steps, the max tip-deflection error against a
+tight IDAS reference (rtol 1e-11), and the ratio against a baseline measured
+side by side: scipy's solve_ivp (RK45) driving the same compiled ODE function
+from Python, one Python call per right-hand side (what keeping Python in the
+loop costs).
+
+    python benchmarks/bench_spin_up.py [--repeats 7]
+"""
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from symflex.model import initial_state  # noqa: E402
+from symflex.pipeline import build, parameter_vector, prepare  # noqa: E402
+from symflex.run import load_model, simulate_scene  # noqa: E402
+from symflex.scene import load_scene  # noqa: E402
+from symflex.simulate import Options  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=7)
+    args = ap.parse_args()
+    prep = prepare(load_scene(ROOT / "examples" / "spin_up_beam.yaml"))
+    b = build(prep, progress=lambda m: print(m, file=sys.stderr))
+    ref = simulate_scene(prep, b, Options("idas", 1e-11, 1e-13))
+    tip_ref = ref.output("tip_deflection")
+    grid = ref.t
+
+    # baseline: Python in the loop (scipy RK45 calling the compiled ODE through CasADi's Python API)
+    model = load_model(b)
+    p = parameter_vector(prep, model.layout)
+    x0 = initial_state(model.layout, prep.scene, model.layout.n_modes)
+    ode = model.function("ode")
+    i_tip = model.layout.y.index("tip_deflection")
+    fo = model.function("outputs")
+
+    def rhs(t, x):
+        return np.array(ode(t, x, np.zeros(0), p, np.zeros(0))[0]).ravel()
+
+    base_t = []
+    for _ in range(max(3, args.repeats // 2)):
+        tic = time.perf_counter()
+        sol = solve_ivp(rhs, (0, grid[-1]), x0, method="RK45", rtol=1e-6, atol=1e-8, t_eval=grid)
+        base_t.append(time.perf_counter() - tic)
+    base = statistics.median(base_t)
+    tip_base = np.array([float(fo(t, x, p)[i_tip]) for t, x in zip(sol.t, sol.y.T)])
+    err_base = np.abs(tip_base - tip_ref).max()
+
+    rows = [("scipy RK45 + Python calls (baseline)", "1e-6", sol.nfev, base, err_base)]
+    cases = [("idas", 1e-4, 1e-6), ("idas", 1e-6, 1e-8), ("cvodes", 1e-4, 1e-6), ("cvodes", 1e-6, 1e-8),
+             ("adams", 1e-4, 1e-6), ("adams", 1e-6, 1e-8), ("rk", 2, None), ("rk", 4, None)]
+    for meth, a, b_ in cases:
+        opt = Options(meth, rk_steps=a) if meth == "rk" else Options(meth, a, b_)
+        ts = []
+        for _ in range(args.repeats):
+            r = simulate_scene(prep, b, opt)
+            ts.append(r.stats["wall_time_s"])
+        err = np.abs(r.output("tip_deflection") - tip_ref).max()
+        label = f"{meth} ({a} steps/output)" if meth == "rk" else f"{meth}"
+        rows.append((label, "-" if meth == "rk" else f"{a:g}", r.stats.get("nsteps", a * (len(grid) - 1)),
+                     statistics.median(ts), err))
+    print(f"spin-up beam, 20 s, {len(grid)} outputs; median of {args.repeats} repeats; "
+          f"reference: idas rtol 1e-11 ({ref.stats['nsteps']} steps)")
+    print(f"{'integrator':40s} {'rtol':>6s} {'steps/nfev':>10s} {'time [ms]':>10s} {'tip err [m]':>12s} {'speed-up':>9s}")
+    for label, rtol, steps, t, err in rows:
+        print(f"{label:40s} {rtol:>6s} {steps:>10d} {t * 1e3:10.2f} {err:12.2e} {base / t:9.1f}x")
+
+
+if __name__ == "__main__":
+    main()
