@@ -279,7 +279,7 @@ def test_beam_defaults(tmp_path):
     b = sc.body
     assert (b.name, b.source_type, b.frame, b.damping_ratio) == ("body", "beam", "attached", 0.0)
     assert b.source == dict(length=1.0, E=7.0e10, rho=2700.0, A=1.0e-4, Iy=1.0e-9, Iz=1.0e-9, ends="free-free",
-                            planes=("y",), n_modes=4, axial_modes=0, points={})
+                            planes=("y",), n_modes=4, axial_modes=0, geometric_stiffening=False, points={})
     assert sc.parameters == {} and sc.planar is False
     assert sc.motion.kind == "free"
     ini = sc.initial
