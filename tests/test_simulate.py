@@ -1,0 +1,69 @@
+"""Simulation: integrators agree, the quaternion stays unit, and a run writes its files."""
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from symflex.cli import main
+from symflex.pipeline import build, prepare
+from symflex.run import simulate_scene
+from symflex.scene import load_scene, parse_scene
+from symflex.simulate import Options, SimulationError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def beam():
+    text = (ROOT / "examples" / "free_beam.yaml").read_text().replace(
+        "outputs:\n", "outputs:\n  qdrift: {kind: quaternion_drift}\n")
+    prep = prepare(parse_scene(text, ROOT / "examples"))
+    return prep, build(prep)
+
+
+def test_integrators_agree(beam):
+    prep, b = beam
+    ref = simulate_scene(prep, b, Options("idas", 1e-10, 1e-12))
+    i = ref.layout.y.index("tip_deflection_y")
+    scale = np.abs(ref.y[:, i]).max()
+    for opt, tol in ((Options("cvodes", 1e-10, 1e-12), 1e-5), (Options("adams", 1e-10, 1e-12), 1e-5),
+                     (Options("rk", rk_steps=40), 1e-4)):   # fixed-step RK4, dt = 0.25 ms: a looser bound
+        r = simulate_scene(prep, b, opt)
+        assert np.abs(r.y[:, i] - ref.y[:, i]).max() < tol * scale, opt.method
+        assert r.stats["method"] == opt.method
+
+
+def test_quaternion_drift_is_controlled(beam):
+    prep, b = beam
+    r = simulate_scene(prep, b, Options("rk", rk_steps=10))   # no error control on |q|: only the drift term
+    assert np.abs(r.output("qdrift")).max() < 1e-6
+    q = r.x[:, [r.layout.x.index(f"quat_{a}") for a in "wxyz"]]
+    assert np.ptp(q[:, 0]) > 0.5   # the body really tumbles
+
+
+def test_rk_blow_up_is_reported():
+    """Two masses, spring mode 24.5 rad/s, RK4 with a 1 s step: unstable, and said so."""
+    text = (ROOT / "examples" / "two_mass.yaml").read_text().replace("n_output: 1001", "n_output: 11")
+    prep = prepare(parse_scene(text, "."))
+    with pytest.raises(SimulationError, match="rk_steps"):
+        simulate_scene(prep, build(prep), Options("rk", rk_steps=1))
+
+
+def test_run_writes_csv_summary_and_plot(tmp_path, capsys):
+    assert main(["run", str(ROOT / "examples" / "two_mass.yaml"), "--out", str(tmp_path), "-q"]) == 0
+    rows = list(csv.reader((tmp_path / "results.csv").open()))
+    assert rows[0] == ["t", "stretch", "omega_z", "energy", "angular_momentum_z"]
+    assert len(rows) == 1 + 1001 and float(rows[-1][0]) == pytest.approx(10.0)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for k in ("nsteps", "nfevals", "netfails", "wall_time_s"):
+        assert k in s["integrator"]
+    for k in ("prepare_s", "integrate_s", "total_s"):
+        assert k in s["timings_s"]
+    png = (tmp_path / "outputs.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    # the second run reuses the build
+    assert main(["run", str(ROOT / "examples" / "two_mass.yaml"), "--out", str(tmp_path), "-q", "--no-plot"]) == 0
+    assert json.loads((tmp_path / "summary.json").read_text())["build"]["reused"] is True
