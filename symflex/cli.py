@@ -93,6 +93,24 @@ def cmd_modes(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    from .bench import bench_scene
+    from .scene import load_scene
+    scene = load_scene(args.scene)
+    say = _progress(args.quiet)
+    r = bench_scene(scene, Path(args.out), quick=args.quick, target_error=args.target_error, output=args.output,
+                    progress=say)
+    rec = r["recommendation"]
+    if rec.get("method") is not None:
+        what = f"rk_steps {rec['rtol_or_steps']}" if rec["method"] == "rk" else f"rtol {rec['rtol_or_steps']:g}"
+        print(f"{'recommended' if rec['met'] else 'target not met; most accurate'}: {rec['method']} {what}, "
+              f"{rec['time_s'] * 1e3:.3g} ms, error {rec['error']:.3g} (re-run {rec['rerun_error']:.3g}, "
+              f"target {rec['target_error']:g})")
+    for f in r["files"].values():
+        print(f)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="symflex", description=__doc__.split("\n")[0])
     ap.add_argument("-v", "--verbose", action="store_true", help="log the library's steps")
@@ -124,6 +142,15 @@ def build_parser() -> argparse.ArgumentParser:
     mo.add_argument("--cache", help="build cache directory")
     mo.add_argument("-q", "--quiet", action="store_true")
     mo.set_defaults(func=cmd_modes)
+    be = sub.add_parser("bench", help="work-precision of the integrators and cost of the model choices")
+    be.add_argument("scene")
+    be.add_argument("--out", required=True, help="output directory (report.md, CSV, PNG)")
+    be.add_argument("--quick", action="store_true", help="fewer tolerances, repeats and model variants")
+    be.add_argument("--target-error", type=float, default=1e-4,
+                    help="relative error the recommendation must meet (default 1e-4)")
+    be.add_argument("--output", help="output to measure (default: the scene's first output)")
+    be.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+    be.set_defaults(func=cmd_bench)
     return ap
 
 

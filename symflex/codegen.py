@@ -101,7 +101,8 @@ def function_table(model: CasadiModel) -> list[dict]:
     rows = []
     for key in sorted(model.functions):
         f = model.functions[key]
-        rows.append({"key": key, "c_name": f.name(), "wrap": not key.startswith("jac_"),
+        wrap = not key.startswith("jac_") and any(f.numel_out(i) for i in range(f.n_out()))
+        rows.append({"key": key, "c_name": f.name(), "wrap": wrap,
                      "inputs": [{"name": f.name_in(i), "size": int(f.numel_in(i))} for i in range(f.n_in())],
                      "outputs": [{"name": f.name_out(i), "size": int(f.numel_out(i))} for i in range(f.n_out())],
                      "sz_arg": max(1, int(f.sz_arg())), "sz_res": max(1, int(f.sz_res())),

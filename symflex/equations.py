@@ -147,8 +147,8 @@ def derive(structure: Structure) -> BodyEquations:
     r = dict(real=True)
     vfull = sp.Matrix(sp.symbols("v_x v_y v_z", **r))
     wfull = sp.Matrix(sp.symbols("omega_x omega_y omega_z", **r))
-    eta = sp.Matrix([sp.Symbol(f"eta_{i+1}", **r) for i in range(n)])
-    etad = sp.Matrix([sp.Symbol(f"etadot_{i+1}", **r) for i in range(n)])
+    eta = sp.Matrix(n, 1, [sp.Symbol(f"eta_{i+1}", **r) for i in range(n)])
+    etad = sp.Matrix(n, 1, [sp.Symbol(f"etadot_{i+1}", **r) for i in range(n)])
     if structure.planar:
         v = sp.Matrix([vfull[0], vfull[1], 0])
         om = sp.Matrix([0, 0, wfull[2]])
@@ -181,7 +181,7 @@ def derive(structure: Structure) -> BodyEquations:
 
     F = sp.Matrix(sp.symbols("F_x F_y F_z", **r))
     tau = sp.Matrix(sp.symbols("tau_x tau_y tau_z", **r))
-    Q = sp.Matrix([sp.Symbol(f"Q_{i+1}", **r) for i in range(n)])
+    Q = sp.Matrix(n, 1, [sp.Symbol(f"Q_{i+1}", **r) for i in range(n)])
     ft = F - _cross(om, P)
     fr = tau - _cross(om, H) - _cross(v, P)
     dTdeta = sp.Matrix([sp.diff(T, e) for e in eta])

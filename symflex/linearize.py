@@ -15,9 +15,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .model import initial_state
 from .pipeline import Build, Prepared, parameter_vector
-from .run import load_model
+from .run import initial_x, load_model
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +65,7 @@ def linear_modes(prep: Prepared, b: Build, t: float | None = None, parameters: d
     lay = model.layout
     p = parameter_vector(prep, lay)
     t = scene.simulation.t_end if t is None else float(t)
-    x = equilibrium(model, t, initial_state(lay, scene, lay.n_modes), p)
+    x = equilibrium(model, t, initial_x(scene, lay), p)
     jac = model.function("ode").jacobian()
     A = np.array(jac(t, x, np.zeros(0), p, np.zeros(0), 0, 0, 0, 0)[1])
     ev = np.linalg.eigvals(A)

@@ -147,6 +147,62 @@ def state_jacobian(f: ca.Function) -> ca.Function:
     return _jacobian_signature(f, blocks, ins, ca.SX)
 
 
+def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambda_names):
+    """The named functions of ``M wdot + B^T lambda = f`` (index-1 form), shared by all model builders.
+
+    Returns (functions, z names, (t, x, p, solution) as MX for output functions that need accelerations).
+    """
+    nw = M.shape[0]
+    nl = B.shape[0]
+    wdot = ca.SX.sym("wdot", nw)
+    lam = ca.SX.sym("lambda", nl)
+    z = ca.vertcat(wdot, lam)
+    alg = ca.vertcat(M @ wdot + B.T @ lam - f, B @ wdot + bias + BAUMGARTE * h)
+    KKT = ca.blockcat([[M, B.T], [B, ca.SX(nl, nl)]])
+    rhs = ca.vertcat(f, -bias - BAUMGARTE * h)
+    z_names = [f"d_{nm}" for nm in x_names[len(x_names) - nw:]] + list(lambda_names)
+    u = ca.SX.sym("u", 0)
+    empty = ca.SX(0, 1)
+    dae_io = (["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
+    fns = {
+        "mass": ca.Function(f"{name}_mass", [t, x, p], [M], ["t", "x", "p"], ["M"]),
+        "force": ca.Function(f"{name}_force", [t, x, p], [f], ["t", "x", "p"], ["f"]),
+        "dae": ca.Function(f"{name}_dae", [t, x, z, p, u], [ca.vertcat(qdot, wdot), alg, empty, empty], *dae_io),
+    }
+    if nl:
+        fns["constraint"] = ca.Function(f"{name}_constraint", [t, x, p], [h, Bh], ["t", "x", "p"], ["h", "B"])
+    # The explicit forms solve M wdot = f numerically (sparse QR in the generated C), never symbolically:
+    # a symbolic inverse grows like n^3 in code size.
+    kkt = ca.Function(f"{name}_kkt", [t, x, p], [KKT, rhs, qdot], ["t", "x", "p"], ["K", "r", "qdot"])
+    tm, xm, pm = ca.MX.sym("t"), ca.MX.sym("x", x.numel()), ca.MX.sym("p", p.numel())
+    Km, rm, qdm = kkt(tm, xm, pm)
+    solm = ca.solve(Km, rm, "qr")
+    mx_empty = ca.MX(0, 1)
+    fns["ode"] = ca.Function(f"{name}_ode", [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)],
+                             [ca.vertcat(qdm, solm[:nw]), mx_empty, mx_empty, mx_empty], *dae_io)
+    fns["accel"] = ca.Function(f"{name}_accel", [tm, xm, pm], [solm], ["t", "x", "p"], ["z"])
+    fns["jac_dae"] = state_jacobian(fns["dae"])
+    # d(ode)/dx without differentiating through the solve: with K z = r and alg = K z - r,
+    # dz/dx = -K^-1 d(alg)/dx at z = K^-1 r. One SX Jacobian (that of the DAE) serves both.
+    alg_x = ca.Function(f"{name}_alg_x", [t, x, z, p], [ca.jacobian(alg, x), ca.jacobian(qdot, x)])
+    Jalg, Jq = alg_x(tm, xm, solm, pm)
+    Jsol = -ca.solve(Km, Jalg, "qr")
+    fns["jac_ode"] = _jacobian_signature(fns["ode"], {("ode", "x"): ca.vertcat(Jq, Jsol[:nw, :])},
+                                         [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)], ca.MX)
+    return fns, z_names, (tm, xm, pm, solm)
+
+
+def output_function(name, t, x, p, acc, ys, mx):
+    """``<name>_outputs(t, x, p)``; if the outputs need the accelerations ``acc``, they come from the solve."""
+    tm, xm, pm, solm = mx
+    yv = ca.vertcat(*ys) if ys else ca.SX(0, 1)
+    if ca.depends_on(yv, acc):
+        core = ca.Function(f"{name}_outputs_core", [t, x, p, acc], [yv])
+        return ca.Function(f"{name}_outputs", [tm, xm, pm], [core(tm, xm, pm, solm[:acc.numel()])],
+                           ["t", "x", "p"], ["y"])
+    return ca.Function(f"{name}_outputs", [t, x, p], [yv], ["t", "x", "p"], ["y"])
+
+
 def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
     """Assemble the CasADi functions of a one-body scene from its sympy equations."""
     st = eqs.structure
@@ -281,42 +337,8 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
         B = ca.horzcat(ca.SX(nl, nw - n), Bh)
     else:
         h, Bh, B, bias = ca.SX(0, 1), ca.SX(0, n), ca.SX(0, nw), ca.SX(0, 1)
-    wdot = ca.SX.sym("wdot", nw)
-    lam = ca.SX.sym("lambda", nl)
-    z = ca.vertcat(wdot, lam)
-    alg = ca.vertcat(M @ wdot + B.T @ lam - f, B @ wdot + bias + BAUMGARTE * h)
-    KKT = ca.blockcat([[M, B.T], [B, ca.SX(nl, nl)]])
-    rhs = ca.vertcat(f, -bias - BAUMGARTE * h)
-    z_names = [f"d_{nm}" for nm in x_names[len(x_names) - nw:]] + [f"lambda_{a}" for a in st.constraint_axes]
-
-    u = ca.SX.sym("u", 0)
-    empty = ca.SX(0, 1)
-    dae_io = (["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
-    fns = {
-        "mass": ca.Function(f"{name}_mass", [t, x, p], [M], ["t", "x", "p"], ["M"]),
-        "force": ca.Function(f"{name}_force", [t, x, p], [f], ["t", "x", "p"], ["f"]),
-        "dae": ca.Function(f"{name}_dae", [t, x, z, p, u], [ca.vertcat(qdot, wdot), alg, empty, empty], *dae_io),
-    }
-    if nl:
-        fns["constraint"] = ca.Function(f"{name}_constraint", [t, x, p], [h, Bh], ["t", "x", "p"], ["h", "B"])
-    # The explicit forms solve M wdot = f numerically (sparse QR in the generated C), never symbolically:
-    # a symbolic inverse grows like n^3 in code size.
-    kkt = ca.Function(f"{name}_kkt", [t, x, p], [KKT, rhs, qdot], ["t", "x", "p"], ["K", "r", "qdot"])
-    tm, xm, pm = ca.MX.sym("t"), ca.MX.sym("x", x.numel()), ca.MX.sym("p", p.numel())
-    Km, rm, qdm = kkt(tm, xm, pm)
-    solm = ca.solve(Km, rm, "qr")
-    mx_empty = ca.MX(0, 1)
-    fns["ode"] = ca.Function(f"{name}_ode", [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)],
-                             [ca.vertcat(qdm, solm[:nw]), mx_empty, mx_empty, mx_empty], *dae_io)
-    fns["accel"] = ca.Function(f"{name}_accel", [tm, xm, pm], [solm], ["t", "x", "p"], ["z"])
-    fns["jac_dae"] = state_jacobian(fns["dae"])
-    # d(ode)/dx without differentiating through the solve: with K z = r and alg = K z - r,
-    # dz/dx = -K^-1 d(alg)/dx at z = K^-1 r. One SX Jacobian (that of the DAE) serves both.
-    alg_x = ca.Function(f"{name}_alg_x", [t, x, z, p], [ca.jacobian(alg, x), ca.jacobian(qdot, x)])
-    Jalg, Jq = alg_x(tm, xm, solm, pm)
-    Jsol = -ca.solve(Km, Jalg, "qr")
-    fns["jac_ode"] = _jacobian_signature(fns["ode"], {("ode", "x"): ca.vertcat(Jq, Jsol[:nw, :])},
-                                         [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)], ca.MX)
+    fns, z_names, (tm, xm, pm, solm) = equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names,
+                                                         [f"lambda_{a}" for a in st.constraint_axes])
     acc = ca.SX.sym("acc", nw)   # wdot, an input of the output function where reactions need it
 
     # outputs
@@ -369,13 +391,7 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
             raise ValueError(kd)
         ys.append(y)
         y_names.append(o.name)
-    yv = ca.vertcat(*ys) if ys else ca.SX(0, 1)
-    if ca.depends_on(yv, acc):
-        core = ca.Function(f"{name}_outputs_core", [t, x, p, acc], [yv])
-        fns["outputs"] = ca.Function(f"{name}_outputs", [tm, xm, pm], [core(tm, xm, pm, solm[:nw])],
-                                     ["t", "x", "p"], ["y"])
-    else:
-        fns["outputs"] = ca.Function(f"{name}_outputs", [t, x, p], [yv], ["t", "x", "p"], ["y"])
+    fns["outputs"] = output_function(name, t, x, p, acc, ys, (tm, xm, pm, solm))
     layout = Layout(kind, tuple(x_names), tuple(z_names), tuple(p_names), tuple(y_names),
                     q.numel(), nw, n, nl)
     return CasadiModel(name, layout, fns)

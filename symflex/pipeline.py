@@ -37,7 +37,7 @@ from .validate import SceneError
 
 log = logging.getLogger(__name__)
 
-_CODE_MODULES = ("equations.py", "layout.py", "lower.py", "model.py", "codegen.py", "frames.py")
+_CODE_MODULES = ("equations.py", "layout.py", "lower.py", "model.py", "assembly.py", "codegen.py", "frames.py")
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,7 @@ class Prepared:
     damping: np.ndarray | None
     digest: str
     timings: dict = field(default_factory=dict)
+    parts: tuple = ()
 
     @property
     def model_name(self) -> str:
@@ -97,61 +98,134 @@ def _check_mode_counts(scene: Scene, n: int) -> None:
             raise SceneError(f"outputs.{o.name}.mode: the body has {n} modes, got {o.mode}")
 
 
-def content_digest(scene: Scene, structure: Structure, opt_level: str | None = None) -> str:
+def content_digest(scene: Scene, structures, opt_level: str | None = None) -> str:
     """Hash of everything that shapes the generated code."""
     import casadi as ca
 
     from .codegen import template_digest
+    from .assembly import points_needed
     from .model import model_kind, point_names
     here = Path(__file__).parent
     code = hashlib.sha256(b"".join((here / m).read_bytes() for m in _CODE_MODULES)).hexdigest()
     key = {
         "symflex": __version__, "casadi": ca.__version__, "templates": template_digest(), "code": code,
-        "structure": structure.key(), "kind": model_kind(scene), "motion": repr(scene.motion),
+        "structure": [st.key() for st in structures], "kind": model_kind(scene), "motion": repr(scene.motion),
+        "bodies": [repr((b.name, b.joint, b.damping_ratio > 0)) for b in scene.bodies],
         "loads": repr(scene.loads), "outputs": repr(scene.outputs), "parameters": list(scene.parameters),
         "gravity": bool(any(scene.gravity)), "damping": scene.body.damping_ratio > 0,
-        "points": point_names(scene), "opt": opt_level or scene.opt_level, "name": scene.name,
+        "points": repr(points_needed(scene)) if scene.jointed else point_names(scene),
+        "opt": opt_level or scene.opt_level, "name": scene.name,
     }
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 
-def prepare(scene: Scene) -> Prepared:
-    """Build the body, change to the frame's basis, compute invariants and the structure."""
-    tic = time.perf_counter()
-    spec = scene.body
-    body = build_body(spec)
+@dataclass(frozen=True)
+class BodyPart:
+    """One body of a scene after the numeric stage."""
+
+    spec: object
+    body: ModalBody
+    invariants: Invariants
+    structure: Structure
+    entries: dict
+    damping: np.ndarray | None
+
+
+def _prepare_body(scene: Scene, index: int) -> BodyPart:
+    spec = scene.bodies[index]
+    path = f"bodies[{index}]"
+    body = build_body(spec, path)
     if scene.planar:
         _check_planar(body, scene)
     axes = (2,) if scene.planar else (0, 1, 2)
+    if scene.jointed and spec.frame == "tisserand":
+        raise SceneError(f"{path}.frame: tisserand is not available for jointed bodies yet; use attached")
     try:
         body, caxes = transform_body(body, spec.frame, axes)
         inv = compute_invariants(body)
     except ValueError as e:
-        raise SceneError(f"bodies[0].frame: {spec.frame}: {e}") from None
+        raise SceneError(f"{path}.frame: {spec.frame}: {e}") from None
     if spec.frame == "tisserand" and not caxes:
-        raise SceneError("bodies[0].frame: tisserand needs a body with rotational inertia in its nodes")
-    _check_points(body, scene)
-    _check_mode_counts(scene, inv.n_modes - len(caxes))
+        raise SceneError(f"{path}.frame: tisserand needs a body with rotational inertia in its nodes")
     structure = Structure(inv.n_modes, spec.frame, scene.planar, zero_pattern(inv), tuple(caxes),
                           inv.second_order)
-    if not scene.planar and scene.motion.kind == "free":
-        ev = np.linalg.eigvalsh(inv.J0)
-        if ev.min() <= 1e-10 * ev.max():
-            raise SceneError("bodies[0]: the rigid inertia J0 is singular (a body on a line has no inertia about "
-                             "its axis), so the 3-D mass matrix is singular; use planar: true, or give the body "
-                             "rotary inertia (a beam has it by default)")
     damping = None
-    if spec.damping_ratio > 0:
+    if spec.damping_ratio > 0 and inv.n_modes:
         from .model import modal_damping
         damping = modal_damping(inv.Me, inv.K, spec.damping_ratio)
-    digest = content_digest(scene, structure)
-    return Prepared(scene, body, inv, structure, numeric_entries(inv), damping, digest,
-                    {"prepare_s": time.perf_counter() - tic})
+    return BodyPart(spec, body, inv, structure, numeric_entries(inv), damping)
+
+
+def prepare(scene: Scene) -> Prepared:
+    """Build the bodies, change to each frame's basis, compute invariants and structures."""
+    tic = time.perf_counter()
+    parts = tuple(_prepare_body(scene, i) for i in range(len(scene.bodies)))
+    part = parts[0]
+    if scene.jointed:
+        _check_jointed(scene, parts)
+    else:
+        _check_points(part.body, scene)
+        _check_mode_counts(scene, part.invariants.n_modes - len(part.structure.constraint_axes))
+        if not scene.planar and scene.motion.kind == "free":
+            ev = np.linalg.eigvalsh(part.invariants.J0)
+            if ev.min() <= 1e-10 * ev.max():
+                raise SceneError("bodies[0]: the rigid inertia J0 is singular (a body on a line has no inertia "
+                                 "about its axis), so the 3-D mass matrix is singular; use planar: true, or give "
+                                 "the body rotary inertia (a beam has it by default)")
+    digest = content_digest(scene, [pt.structure for pt in parts])
+    return Prepared(scene, part.body, part.invariants, part.structure, part.entries, part.damping, digest,
+                    {"prepare_s": time.perf_counter() - tic}, parts)
+
+
+def _check_jointed(scene: Scene, parts) -> None:
+    by = {pt.spec.name: pt for pt in parts}
+    for i, pt in enumerate(parts):
+        j = pt.spec.joint
+        if j.parent != "ground" and j.at not in by[j.parent].body.points:
+            raise SceneError(f"bodies[{i}].joint.at: unknown point {j.at!r} of body {j.parent}; it has "
+                             f"{', '.join(sorted(by[j.parent].body.points))}")
+        if scene.planar and j.type == "free":
+            raise SceneError(f"bodies[{i}].joint.type: a free root joint needs a 3-D scene (planar: false)")
+        if scene.planar and j.type == "revolute" and abs(j.axis[2]) != 1.0:
+            raise SceneError(f"bodies[{i}].joint.axis: a planar scene turns about z, got {list(j.axis)}")
+    for o in scene.outputs:
+        for ptn in ([o.point] if o.point else []) + list(o.points):
+            if ptn not in by[o.body].body.points:
+                raise SceneError(f"outputs.{o.name}: unknown point {ptn!r} of body {o.body}")
+    for i, ld in enumerate(scene.loads):
+        if ld.point and ld.point not in by[ld.body].body.points:
+            raise SceneError(f"loads[{i}].point: unknown point {ld.point!r} of body {ld.body}")
+    if scene.initial.modes or scene.initial.mode_rates:
+        raise SceneError("initial.modes: for jointed bodies give initial_modes / initial_mode_rates per body")
 
 
 def parameter_vector(prep: Prepared, layout) -> np.ndarray:
     from .model import parameter_values
-    return parameter_values(layout, prep.entries, prep.body, prep.scene, prep.damping)
+    if not prep.scene.jointed:
+        return parameter_values(layout, prep.entries, prep.body, prep.scene, prep.damping)
+    vals = []
+    by = {pt.spec.name: pt for pt in prep.parts}
+    for nm in layout.p:
+        head, _, rest = nm.partition(".")
+        if head in by:
+            pt = by[head]
+            if rest in pt.entries:
+                vals.append(pt.entries[rest])
+            else:
+                vals.append(float(parameter_values(Layout1(rest), {}, pt.body, prep.scene, pt.damping)[0]))
+        elif nm.startswith("param."):
+            vals.append(prep.scene.parameters[nm[6:]])
+        else:
+            vals.append(prep.scene.gravity["xyz".index(nm[2])])
+    return np.array(vals, dtype=float)
+
+
+class Layout1:
+    """A one-entry layout, to look up a single parameter by name."""
+
+    def __init__(self, name: str):
+        self.p = (name,)
+        self.n_modes = 0
 
 
 @dataclass(frozen=True)
@@ -166,8 +240,16 @@ class Build:
 
 
 def derive(prep: Prepared):
+    """The sympy equations: of the body, or for jointed scenes a dict structure -> equations
+    (bodies of the same structure share one derivation)."""
     from .equations import derive as _derive
-    return _derive(prep.structure)
+    if not prep.scene.jointed:
+        return _derive(prep.structure)
+    out = {}
+    for pt in prep.parts:
+        if pt.structure not in out:
+            out[pt.structure] = _derive(pt.structure)
+    return out
 
 
 def generate(prep: Prepared, directory: Path, progress=None, eqs=None):
@@ -183,7 +265,13 @@ def generate(prep: Prepared, directory: Path, progress=None, eqs=None):
     timings["derive_s"] = time.perf_counter() - tic
     tic = time.perf_counter()
     say("lowering to CasADi")
-    model = build_model(prep.model_name, eqs, prep.scene)
+    if prep.scene.jointed:
+        from .assembly import BodyModel, build_multibody
+        bms = [BodyModel(pt.spec, pt.body, eqs[pt.structure]) for pt in prep.parts]
+        model = build_multibody(prep.model_name, prep.scene, bms)
+        eqs = eqs[prep.structure]
+    else:
+        model = build_model(prep.model_name, eqs, prep.scene)
     timings["lower_s"] = time.perf_counter() - tic
     tic = time.perf_counter()
     say(f"generating C into {directory}")

@@ -34,13 +34,21 @@ def load_model(b: Build) -> LoadedModel:
     return LoadedModel(b.library, b.manifest["name"], Layout.from_dict(b.manifest["layout"]))
 
 
+def initial_x(scene: Scene, layout: Layout) -> np.ndarray:
+    """The scene's initial state in the model's state layout."""
+    if layout.kind == "multibody":
+        from .assembly import initial_state_multibody
+        return initial_state_multibody(layout, scene)
+    return initial_state(layout, scene, layout.n_modes)
+
+
 def simulate_scene(prep: Prepared, b: Build, options: Options | None = None, x0=None) -> SimulationResult:
     sim = prep.scene.simulation
     options = options or Options(sim.integrator, sim.rtol, sim.atol, sim.rk_steps, sim.max_num_steps)
     model = load_model(b)
     p = parameter_vector(prep, model.layout)
     if x0 is None:
-        x0 = project_constraint(model, initial_state(model.layout, prep.scene, model.layout.n_modes), p)
+        x0 = project_constraint(model, initial_x(prep.scene, model.layout), p)
     grid = np.linspace(0.0, sim.t_end, sim.n_output)
     return integrate(model, x0, p, grid, options)
 

@@ -20,7 +20,8 @@ from .expr import FUNCTIONS, Num
 from .frames import FRAMES
 from .validate import Reader, SceneError, _show, check_number, check_seq
 
-SOURCES = ("beam", "lumped", "fe")
+SOURCES = ("beam", "lumped", "fe", "rigid")
+JOINTS = ("revolute", "prismatic", "fixed", "free")
 INTEGRATORS = ("idas", "cvodes", "adams", "rk")  # adams: CVODES with Adams-Moulton
 OUTPUT_KINDS = {
     # kind: (needs component, needs point, needs points, needs mode)
@@ -38,19 +39,50 @@ OUTPUT_KINDS = {
     "reaction_torque": (True, False, False, False),
     "constraint_residual": (False, False, False, False),
     "quaternion_drift": (False, False, False, False),
+    "joint_coordinate": (False, False, False, False),
+    "joint_rate": (False, False, False, False),
+    "joint_reaction": (False, False, False, False),
 }
+JOINT_OUTPUTS = ("joint_coordinate", "joint_rate", "joint_reaction")
 COMPONENTS = {"x": 0, "y": 1, "z": 2}
 
 
 @dataclass(frozen=True)
+class Joint:
+    """How a body hangs on its parent (``ground`` or an earlier body).
+
+    The child's frame origin sits at material point ``at`` of the parent (or at
+    the inertial position ``at`` on the ground) and moves with the parent's
+    deformation: translation and small rotation from the mode shapes there.
+    ``axis`` (parent-frame components) is the rotation axis of a revolute and
+    the sliding direction of a prismatic joint. ``drive``: free, ``force``
+    (a force/torque expression ``value`` on the joint coordinate) or
+    ``prescribed`` (the coordinate is the expression ``value`` of t).
+    """
+
+    type: str
+    parent: str
+    at: object              # point name (body parent) or 3-vector (ground)
+    axis: tuple = (0.0, 0.0, 1.0)
+    quaternion: tuple = (1.0, 0.0, 0.0, 0.0)   # child orientation at q = 0, relative to the joint frame
+    drive: str = "free"
+    value: object = None
+    q0: float = 0.0
+    u0: float = 0.0
+
+
+@dataclass(frozen=True)
 class BodySpec:
-    """One body: its source (validated keyword arguments), frame choice and damping."""
+    """One body: its source (validated keyword arguments), frame choice, damping and joint."""
 
     name: str
     source_type: str
     source: dict
     frame: str
     damping_ratio: float = 0.0
+    joint: Joint | None = None
+    initial_modes: tuple = ()
+    initial_mode_rates: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -78,6 +110,7 @@ class Initial:
 @dataclass(frozen=True)
 class Load:
     kind: str            # force | torque
+    body: str            # the body it acts on
     point: str | None    # material point for forces (None: frame origin)
     frame: str           # body | inertial
     value: tuple         # three expressions of t
@@ -87,6 +120,7 @@ class Load:
 class Output:
     name: str
     kind: str
+    body: str = ""
     component: int | None = None
     point: str | None = None
     points: tuple = ()
@@ -137,6 +171,14 @@ class Scene:
     @property
     def body(self) -> BodySpec:
         return self.bodies[0]
+
+    @property
+    def jointed(self) -> bool:
+        """Bodies joined by joints (a multibody scene) rather than one body with a frame motion."""
+        return self.bodies[0].joint is not None
+
+    def body_named(self, name: str) -> BodySpec:
+        return next(b for b in self.bodies if b.name == name)
 
 
 def load_scene(path: str | Path) -> Scene:
@@ -238,15 +280,18 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
         params[k] = pr.number(k)
     names = tuple(params)
 
-    bodies = tuple(_body(b, directory) for b in r.items("bodies"))
-    if len(bodies) != 1:
-        raise SceneError(f"bodies: exactly one body is supported in this version, got {len(bodies)}")
+    bodies = tuple(_body(b, directory, names) for b in r.items("bodies"))
+    _check_tree(bodies)
     planar = r.boolean("planar", False)
     motion = _motion(r.sub("motion", {"type": "free"}), names)
+    if bodies[0].joint is not None and motion.kind != "free":
+        raise SceneError("motion: a scene of jointed bodies moves through its joints; remove motion "
+                         "(or use type: free)")
     initial = _initial(r.sub("initial", {}), planar)
     gravity = tuple(r.vector("gravity", [0.0, 0.0, 0.0]))
-    loads = tuple(_load(x, names) for x in r.items("loads", []))
-    outputs = _outputs(r.sub("outputs", {}), motion, bodies[0])
+    body_names = [b.name for b in bodies]
+    loads = tuple(_load(x, names, body_names) for x in r.items("loads", []))
+    outputs = _outputs(r.sub("outputs", {}), motion, bodies)
     simulation = _simulation(r.sub("simulation", {}))
     analysis = _analysis(r.sub("analysis", {}), params)
     bopt = r.sub("build", {})
@@ -269,7 +314,53 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
                  opt, analysis, text)
 
 
-def _body(r: Reader, directory: Path) -> BodySpec:
+def _check_tree(bodies) -> None:
+    names = [b.name for b in bodies]
+    if len(set(names)) != len(names):
+        raise SceneError(f"bodies: body names must be unique, got {names}")
+    jointed = [b.joint is not None for b in bodies]
+    if len(bodies) > 1 and not all(jointed):
+        i = jointed.index(False)
+        raise SceneError(f"bodies[{i}].joint: missing; a scene of several bodies joins every body by a joint")
+    seen = []
+    for i, b in enumerate(bodies):
+        j = b.joint
+        if j is None:
+            continue
+        if j.parent != "ground" and j.parent not in seen:
+            raise SceneError(f"bodies[{i}].joint.parent: must be ground or an earlier body "
+                             f"({', '.join(seen) or 'none yet'}), got {j.parent!r}")
+        if j.type == "free" and j.parent != "ground":
+            raise SceneError(f"bodies[{i}].joint.type: a free joint must connect to the ground, got parent {j.parent!r}")
+        if j.parent == "ground" and i > 0:
+            raise SceneError(f"bodies[{i}].joint.parent: only the first body may hang on the ground, got ground")
+        seen.append(b.name)
+
+
+def _joint(r: Reader, names) -> Joint:
+    kind = r.string("type", choices=JOINTS)
+    parent = r.string("parent", "ground")
+    if parent == "ground":
+        at = tuple(r.vector("at", [0.0, 0.0, 0.0]))
+    else:
+        at = r.string("at")
+    axis = r.vector("axis", [0.0, 0.0, 1.0])
+    na = math.sqrt(sum(a * a for a in axis))
+    if na == 0:
+        raise r.error("axis", f"must be a nonzero vector, got {axis}")
+    q = r.vector("quaternion", [1.0, 0.0, 0.0, 0.0], length=4)
+    nq = math.sqrt(sum(a * a for a in q))
+    if abs(nq - 1) > 1e-6:
+        raise r.error("quaternion", f"must be a unit quaternion [w, x, y, z], got norm {nq:.6g}")
+    drive = r.string("drive", "free", choices=("free", "force", "prescribed"))
+    if kind in ("fixed", "free") and drive != "free":
+        raise r.error("drive", f"a {kind} joint has no coordinate to drive, got {drive}")
+    value = r.expression("value", names) if drive != "free" else None
+    return Joint(kind, parent, at, tuple(a / na for a in axis), tuple(a / nq for a in q), drive, value,
+                 r.number("q0", 0.0), r.number("u0", 0.0))
+
+
+def _body(r: Reader, directory: Path, names=()) -> BodySpec:
     name = r.string("name", "body", identifier=True)
     present = [s for s in SOURCES if r.has(s)]
     if len(present) != 1:
@@ -333,6 +424,24 @@ def _body(r: Reader, directory: Path) -> BodySpec:
             clamps[k] = list(d)
         src = dict(masses=masses, positions=positions, springs=springs, node_names=list(node_names),
                    clamps=clamps or None, n_modes=s.number("modes", None, min=1, integer=True))
+    elif kind == "rigid":
+        com = s.vector("com", [0.0, 0.0, 0.0])
+        inertia = s.raw("inertia", [0.0, 0.0, 0.0])
+        inertia = check_seq(inertia, f"{s.path}.inertia")
+        if len(inertia) == 3 and all(not isinstance(v, (list, tuple)) for v in inertia):
+            I = [[check_number(inertia[a], f"{s.path}.inertia[{a}]", min=0) if a == b else 0.0 for b in range(3)]
+                 for a in range(3)]
+        elif len(inertia) == 3:
+            I = [[check_number(v, f"{s.path}.inertia[{a}][{b}]") for b, v in
+                  enumerate(check_seq(row, f"{s.path}.inertia[{a}]", length=3))] for a, row in enumerate(inertia)]
+        else:
+            raise s.error("inertia", f"must be 3 principal moments or a 3x3 matrix, got {len(inertia)} entries")
+        pts = s.sub("points", {})
+        src = dict(mass=s.number("mass", min_exclusive=0), com=com, inertia=I,
+                   points={k: pts.vector(k) for k in list(pts.data)})
+        for k in src["points"]:
+            if not (isinstance(k, str) and k.isidentifier()):
+                raise SceneError(f"{pts.path}.{k}: point names must be identifiers")
     else:
         src = dict(n_modes=s.number("modes", min=1, max=200, integer=True),
                    clamped_nodes=tuple(check_number(v, f"{s.path}.clamped_nodes[{i}]", min=0, integer=True)
@@ -359,7 +468,11 @@ def _body(r: Reader, directory: Path) -> BodySpec:
                                   or kind == "lumped" and src["clamps"] or kind == "fe" and src["clamped_nodes"]):
         raise SceneError(f"{r.path}.frame: free_modes needs a free body (beam ends free-free, no clamps), got "
                          f"frame free_modes with a constrained source")
-    return BodySpec(name, kind, src, frame, damping)
+    joint = _joint(r.sub("joint"), names) if r.has("joint") else None
+    modes0 = tuple(check_number(x, f"{r.path}.initial_modes[{i}]") for i, x in enumerate(r.seq("initial_modes", [])))
+    rates0 = tuple(check_number(x, f"{r.path}.initial_mode_rates[{i}]")
+                   for i, x in enumerate(r.seq("initial_mode_rates", [])))
+    return BodySpec(name, kind, src, frame, damping, joint, modes0, rates0)
 
 
 def _planes(s: Reader) -> list[str]:
@@ -431,21 +544,30 @@ def _initial(r: Reader, planar: bool) -> Initial:
     return Initial(pos, quat, vel, om, modes, rates)
 
 
-def _load(r: Reader, names) -> Load:
+def _load(r: Reader, names, bodies) -> Load:
     kind = r.string("type", choices=("force", "torque"))
+    body = r.string("body", bodies[0], choices=bodies)
     point = r.string("point", None) if kind == "force" and r.has("point") else None
     frame = r.string("frame", "body", choices=("body", "inertial"))
     vals = r.seq("value", length=3)
-    return Load(kind, point, frame, tuple(_expr_item(r, "value", i, v, names) for i, v in enumerate(vals)))
+    return Load(kind, body, point, frame, tuple(_expr_item(r, "value", i, v, names) for i, v in enumerate(vals)))
 
 
-def _outputs(r: Reader, motion: Motion, body: BodySpec) -> tuple:
+def _outputs(r: Reader, motion: Motion, bodies) -> tuple:
     out = []
+    names = [b.name for b in bodies]
     for name in list(r.data):
         if not (isinstance(name, str) and name.isidentifier() and name != "t"):
             raise SceneError(f"outputs.{name}: output names must be identifiers other than t")
         o = r.sub(name)
         kind = o.string("kind", choices=tuple(OUTPUT_KINDS))
+        bname = o.string("body", names[0], choices=names)
+        body = bodies[names.index(bname)]
+        if kind in JOINT_OUTPUTS:
+            if body.joint is None or body.joint.type in ("fixed", "free"):
+                raise o.error("kind", f"{kind} needs a body with a revolute or prismatic joint, got body {bname!r}")
+            if kind == "joint_reaction" and body.joint.drive != "prescribed":
+                raise o.error("kind", f"joint_reaction needs a prescribed joint (drive: prescribed) on body {bname!r}")
         need_c, need_p, need_pp, need_m = OUTPUT_KINDS[kind]
         comp = COMPONENTS[o.string("component", choices=tuple(COMPONENTS))] if need_c else None
         point = o.string("point") if need_p else None
@@ -458,7 +580,7 @@ def _outputs(r: Reader, motion: Motion, body: BodySpec) -> tuple:
             raise o.error("kind", f"{kind} needs a prescribed frame motion (motion.type: prescribed)")
         if kind == "constraint_residual" and body.frame != "tisserand":
             raise o.error("kind", "constraint_residual needs frame: tisserand")
-        out.append(Output(name, kind, comp, point, pts, mode))
+        out.append(Output(name, kind, bname, comp, point, pts, mode))
     return tuple(out)
 
 

@@ -98,6 +98,10 @@ def integrate(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndar
     t0, tout = float(t_grid[0]), t_grid[1:]
     lay = model.layout
     common = {"max_num_steps": options.max_num_steps}
+    if len(x0) == 0:  # everything prescribed (inverse dynamics): nothing to integrate
+        xs = np.zeros((len(t_grid), 0))
+        return SimulationResult(t_grid, xs, evaluate_outputs(model, t_grid, xs, p), lay,
+                                {"method": "none", "nsteps": 0, "wall_time_s": 0.0})
     if options.method == "idas":
         dae = model.function("dae")
         # consistent initial values from the model itself: z0 = (wdot, lambda), xdot0 = ode(x0, z0)

@@ -121,11 +121,8 @@ class Chain:
         k[0] = self.root_factor * self.EI / self.D
         self.k = k
         # stiffness matrix of V = 1/2 sum k_j (beta_j - beta_{j-1})^2, beta_0 = 0
-        K = np.zeros((n, n))
-        K[idx - 1, idx - 1] += k
-        K[idx[:-1], idx[:-1]] += k[1:]
-        K[idx[:-1], idx[:-1] - 1] -= k[1:]
-        K[idx[:-1] - 1, idx[:-1]] -= k[1:]
+        K = np.diag(k + np.append(k[1:], 0.0))
+        K -= np.diag(k[1:], 1) + np.diag(k[1:], -1)
         self.K = K
         self.Jeye = self.J * np.eye(n)
 

@@ -18,6 +18,9 @@ def build_body(spec, path: str = "bodies[0]") -> ModalBody:
         if spec.source_type == "beam":
             from .beam import beam_body
             return beam_body(spec.name, **src)
+        if spec.source_type == "rigid":
+            from .rigid import rigid_body
+            return rigid_body(spec.name, **src)
         if spec.source_type == "lumped":
             from .lumped import lumped_body
             return lumped_body(spec.name, **src)

@@ -1,0 +1,375 @@
+"""Bodies joined by joints: assembly in joint coordinates by velocity projection.
+
+Each body keeps its own sympy equations ``M_b wdot_b = f_b`` in its body frame
+(w_b = (v_b, omega_b, etadot_b)); the system is assembled in CasADi, where
+expression swell does not bite::
+
+    w_b = J_b(q) u + (prescribed-joint terms),   wdot_b = J_b udot + gamma_b
+    M = sum_b J_b^T M_b J_b,                     f = sum_b J_b^T (f_b - M_b gamma_b) + Q_drive
+
+This is Kane's method with the Boltzmann-Hamel body equations as the
+generalized inertia and active forces (docs/multibody.md explains the choice).
+Kinematics are recursive: a child's frame origin sits at a material point of
+its parent, displaced by the parent's deformation there, and turned by the
+small rotation of the parent's cross-section (the mode shapes' slopes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import expr as ex
+from .lower import Lowering
+from .model import (Layout, CasadiModel, _quat_matrix, _quat_rate, _rodrigues, equation_functions,
+                    output_function)
+
+_EMPTY3 = None
+
+
+@dataclass(frozen=True)
+class BodyModel:
+    """One body of a jointed scene, ready for assembly."""
+
+    spec: object          # scene BodySpec
+    body: object          # ModalBody in its frame's basis
+    equations: object     # BodyEquations
+
+
+def _vee(S):
+    return ca.vertcat(S[2, 1], S[0, 2], S[1, 0])
+
+
+def _point_params(P, prefix, pt, n):
+    r = ca.vertcat(*[P[f"{prefix}{pt}.r_{a}"] for a in "xyz"])
+    if not n:
+        return r, ca.SX(3, 0), ca.SX(3, 0)
+    U = ca.reshape(ca.vertcat(*[P[f"{prefix}{pt}.u{i+1}_{a}"] for i in range(n) for a in "xyz"]), 3, n)
+    Th = ca.reshape(ca.vertcat(*[P[f"{prefix}{pt}.th{i+1}_{a}"] for i in range(n) for a in "xyz"]), 3, n)
+    return r, U, Th
+
+
+def points_needed(scene) -> dict:
+    """Material points each body must carry in the parameter vector: {body: sorted names}."""
+    need = {b.name: set() for b in scene.bodies}
+    for b in scene.bodies:
+        j = b.joint
+        if j is not None and j.parent != "ground":
+            need[j.parent].add(j.at)
+    for ld in scene.loads:
+        if ld.point:
+            need[ld.body].add(ld.point)
+    for o in scene.outputs:
+        if o.point:
+            need[o.body].add(o.point)
+        need[o.body].update(o.points)
+    return {k: sorted(v) for k, v in need.items()}
+
+
+def parameter_layout(scene, bodies: list[BodyModel]) -> tuple:
+    names = []
+    pts = points_needed(scene)
+    for bm in bodies:
+        pre = f"{bm.spec.name}."
+        n = bm.equations.structure.n_modes
+        names += [pre + nm for nm, _ in bm.equations.params]
+        for pt in pts[bm.spec.name]:
+            names += [f"{pre}{pt}.r_{a}" for a in "xyz"]
+            names += [f"{pre}{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
+            names += [f"{pre}{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"]
+        if bm.spec.damping_ratio > 0:
+            names += [f"{pre}C_{i+1}_{j+1}" for i in range(n) for j in range(n)]
+    names += [f"param.{k}" for k in scene.parameters]
+    if any(scene.gravity):
+        names += ["g_x", "g_y", "g_z"]
+    return tuple(names)
+
+
+def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
+    """CasADi functions of a scene of bodies joined by joints."""
+    planar = scene.planar
+    p_names = parameter_layout(scene, bodies)
+    t = ca.SX.sym("t")
+    p = ca.SX.sym("p", len(p_names))
+    P = {nm: p[i] for i, nm in enumerate(p_names)}
+    pvals = {k: P[f"param.{k}"] for k in scene.parameters}
+    pvals["t"] = t
+    g = ca.vertcat(P["g_x"], P["g_y"], P["g_z"]) if any(scene.gravity) else ca.SX.zeros(3)
+
+    # ---- coordinates: per body its joint coordinates, then its modal coordinates
+    q_parts, u_parts, qdot_parts, x_q, x_u = [], [], [], [], []
+    sig, sigd, sig_val = [], [], []          # prescribed joint coordinates: symbols and their values
+    pose = {"ground": (ca.SX.zeros(3), ca.SX.eye(3), None, None)}
+    eta, etad, jq = {}, {}, {}
+    for bm in bodies:
+        b, j = bm.spec, bm.spec.joint
+        n = bm.equations.structure.n_modes
+        if j.type == "free":
+            R, quat = ca.SX.sym(f"{b.name}_R", 3), ca.SX.sym(f"{b.name}_quat", 4)
+            v, om = ca.SX.sym(f"{b.name}_v", 3), ca.SX.sym(f"{b.name}_omega", 3)
+            A = _quat_matrix(quat)
+            q_parts += [R, quat]
+            u_parts += [v, om]
+            qdot_parts += [A @ v, _quat_rate(quat, om)]
+            x_q += [f"{b.name}.R_{a}" for a in "xyz"] + [f"{b.name}.quat_{a}" for a in "wxyz"]
+            x_u += [f"{b.name}.v_{a}" for a in "xyz"] + [f"{b.name}.omega_{a}" for a in "xyz"]
+            jq[b.name] = None
+        elif j.type in ("revolute", "prismatic"):
+            if j.drive == "prescribed":
+                s, sd = ca.SX.sym(f"{b.name}_s"), ca.SX.sym(f"{b.name}_sdot")
+                val = ex.to_casadi(j.value, pvals)
+                sig.append(s)
+                sigd.append(sd)
+                sig_val.append(val)
+                jq[b.name] = (s, sd)
+            else:
+                s, sd = ca.SX.sym(f"{b.name}_q"), ca.SX.sym(f"{b.name}_u")
+                q_parts.append(s)
+                u_parts.append(sd)
+                qdot_parts.append(sd)
+                x_q.append(f"{b.name}.q")
+                x_u.append(f"{b.name}.u")
+                jq[b.name] = (s, sd)
+        else:
+            jq[b.name] = None
+        e, ed = ca.SX.sym(f"{b.name}_eta", n), ca.SX.sym(f"{b.name}_etadot", n)
+        eta[b.name], etad[b.name] = e, ed
+        q_parts.append(e)
+        u_parts.append(ed)
+        qdot_parts.append(ed)
+        x_q += [f"{b.name}.eta_{i+1}" for i in range(n)]
+        x_u += [f"{b.name}.etadot_{i+1}" for i in range(n)]
+
+    q = ca.vertcat(*q_parts)
+    u = ca.vertcat(*u_parts)
+    qdot = ca.vertcat(*qdot_parts)
+    s_sym, sd_sym = ca.vertcat(*sig) if sig else ca.SX(0, 1), ca.vertcat(*sigd) if sigd else ca.SX(0, 1)
+    sdd_sym = ca.SX.sym("sddot", s_sym.numel())
+
+    # ---- recursive kinematics
+    for bm in bodies:
+        b, j = bm.spec, bm.spec.joint
+        n = bm.equations.structure.n_modes
+        if j.type == "free":
+            R = ca.vertcat(*[q[x_q.index(f"{b.name}.R_{a}")] for a in "xyz"])
+            quat = ca.vertcat(*[q[x_q.index(f"{b.name}.quat_{a}")] for a in "wxyz"])
+            pose[b.name] = (R, _quat_matrix(quat), None, None)
+            continue
+        if j.parent == "ground":
+            RJ, AJ = ca.DM(j.at), ca.SX.eye(3)
+        else:
+            Rp, Ap, _, _ = pose[j.parent]
+            pm = next(x for x in bodies if x.spec.name == j.parent)
+            npar = pm.equations.structure.n_modes
+            r, U, Th = _point_params(P, f"{j.parent}.", j.at, npar)
+            ep = eta[j.parent]
+            RJ = Rp + Ap @ (r + U @ ep)
+            AJ = Ap @ _rodrigues_vec(Th @ ep) if npar else Ap
+        A0 = _quat_matrix(ca.DM(j.quaternion))
+        k = ca.DM(j.axis)
+        if j.type == "revolute":
+            A = AJ @ _rodrigues(k, jq[b.name][0]) @ A0
+            R = RJ
+        elif j.type == "prismatic":
+            A = AJ @ A0
+            R = RJ + AJ @ (k * jq[b.name][0])
+        else:
+            A, R = AJ @ A0, RJ
+        pose[b.name] = (R, A, None, None)
+
+    # ---- body velocities, partial velocities and acceleration terms
+    qe = ca.vertcat(q, s_sym)
+    qe_dot = ca.vertcat(qdot, sd_sym)
+    ue = ca.vertcat(u, sd_sym)
+    M = ca.SX.zeros(u.numel(), u.numel())
+    f = ca.SX.zeros(u.numel())
+    reac = ca.SX.zeros(s_sym.numel())
+    energy, Tsum, Usum = ca.SX(0), ca.SX(0), ca.SX(0)
+    PN, HN = ca.SX.zeros(3), ca.SX.zeros(3)
+    per_body = {}
+    acc_u = ca.SX.sym("acc", u.numel())
+    for bm in bodies:
+        b, eqs = bm.spec, bm.equations
+        n = eqs.structure.n_modes
+        R, A, _, _ = pose[b.name]
+        if b.joint.type == "free":
+            v3 = ca.vertcat(*[u[x_u.index(f"{b.name}.v_{a}")] for a in "xyz"])
+            om3 = ca.vertcat(*[u[x_u.index(f"{b.name}.omega_{a}")] for a in "xyz"])
+        else:
+            Rdot = ca.jacobian(R, qe) @ qe_dot
+            Adot = ca.reshape(ca.jacobian(ca.vec(A), qe) @ qe_dot, 3, 3)
+            v3 = A.T @ Rdot
+            om3 = _vee(A.T @ Adot)
+        kept = [0, 1, 5] if planar else [0, 1, 2, 3, 4, 5]
+        w = ca.vertcat(ca.vertcat(v3, om3)[kept], etad[b.name])
+        J = ca.jacobian(w, u)
+        Js = ca.jacobian(w, sd_sym)
+        gamma = ca.jacobian(w, qe) @ qe_dot + Js @ sdd_sym
+        # the body's own equations, lowered with its parameters
+        pre = f"{b.name}."
+        env = {s_: P[pre + nm] for nm, s_ in eqs.params}
+        for s_, val in zip(list(eqs.v) + list(eqs.omega), ca.vertsplit(ca.vertcat(v3, om3))):
+            env[s_] = val
+        for s_, val in zip(eqs.eta, ca.vertsplit(eta[b.name])):
+            env[s_] = val
+        for s_, val in zip(eqs.etadot, ca.vertsplit(etad[b.name])):
+            env[s_] = val
+        low = Lowering(env)
+        c_eta = low(eqs.first_moment)
+        m_b = low(eqs.invariants.m)
+        F, tau, Q = ca.SX.zeros(3), ca.SX.zeros(3), ca.SX.zeros(n)
+        if any(scene.gravity):
+            gB = A.T @ g
+            F += m_b * gB
+            tau += ca.cross(c_eta, gB)
+            if n:
+                Q += low(eqs.modal_first_moment).T @ gB
+        for ld in scene.loads:
+            if ld.body != b.name:
+                continue
+            val = ca.vertcat(*[ex.to_casadi(e_, pvals) for e_ in ld.value])
+            if ld.frame == "inertial":
+                val = A.T @ val
+            r_, U_, Th_ = _point_params(P, pre, ld.point, n) if ld.point else (ca.SX.zeros(3), ca.SX(3, n), ca.SX(3, n))
+            if ld.kind == "force":
+                F += val
+                tau += ca.cross(r_ + U_ @ eta[b.name], val)
+                if n:
+                    Q += U_.T @ val
+            else:
+                tau += val
+                if n:
+                    Q += Th_.T @ val
+        kv = (0, 1) if planar else (0, 1, 2)
+        kw = (2,) if planar else (0, 1, 2)
+        for s_, val in zip(eqs.loads, [F[a] for a in kv] + [tau[a] for a in kw] + [Q[i] for i in range(n)]):
+            low.memo[s_] = val
+        Mb = low(eqs.mass_matrix)
+        fb = low(eqs.forcing)
+        if b.damping_ratio > 0:
+            C = ca.reshape(ca.vertcat(*[P[f"{pre}C_{i+1}_{j+1}"] for i in range(n) for j in range(n)]), n, n).T
+            nr = Mb.shape[0] - n
+            fb[nr:] = fb[nr:] - C @ etad[b.name]
+        M += J.T @ Mb @ J
+        f += J.T @ (fb - Mb @ gamma)
+        if s_sym.numel():
+            reac += Js.T @ (Mb @ (J @ acc_u + gamma) - fb)
+        Tb, Ub = low(eqs.kinetic_energy), low(eqs.strain_energy)
+        Tsum += Tb
+        Usum += Ub
+        energy += Tb + Ub - m_b * ca.dot(g, R) - ca.dot(g, A @ c_eta)
+        Pb, Hb = A @ low(eqs.linear_momentum), A @ low(eqs.angular_momentum)
+        PN += Pb
+        HN += Hb + ca.cross(R, Pb)
+        per_body[b.name] = (R, A, v3, om3, n)
+
+    # joint drives: generalized forces on the joint coordinates
+    for bm in bodies:
+        j = bm.spec.joint
+        if j.drive == "force":
+            f[x_u.index(f"{bm.spec.name}.u")] += ex.to_casadi(j.value, pvals)
+
+    # prescribed coordinates are functions of t
+    subs_from = [s_sym, sd_sym, sdd_sym]
+    if sig:
+        sv = ca.vertcat(*sig_val)
+        svd = ca.jacobian(sv, t)
+        subs_to = [sv, svd, ca.jacobian(svd, t)]
+    else:
+        subs_to = [ca.SX(0, 1)] * 3
+
+    def tsub(e):
+        return ca.substitute([e], subs_from, subs_to)[0] if sig else e
+
+    M, f, reac, energy, Tsum, Usum, PN, HN = (tsub(e) for e in (M, f, reac, energy, Tsum, Usum, PN, HN))
+    x = ca.vertcat(q, u)
+    x_names = x_q + x_u
+    nw = u.numel()
+    fns, z_names, mx = equation_functions(name, t, x, p, qdot, M, f, ca.SX(0, nw), ca.SX(0, 1), ca.SX(0, 1),
+                                          ca.SX(0, 0), x_names, [])
+
+    ys, y_names = [], []
+    sig_names = [bm.spec.name for bm in bodies if bm.spec.joint.drive == "prescribed"
+                 and bm.spec.joint.type in ("revolute", "prismatic")]
+    for o in scene.outputs:
+        R, A, v3, om3, n = per_body[o.body]
+        pre = f"{o.body}."
+        kd = o.kind
+        if kd == "energy":
+            y = energy
+        elif kd == "kinetic_energy":
+            y = Tsum
+        elif kd == "strain_energy":
+            y = Usum
+        elif kd == "linear_momentum":
+            y = PN[o.component]
+        elif kd == "angular_momentum":
+            y = HN[o.component]
+        elif kd == "angular_velocity":
+            y = tsub(om3[o.component])
+        elif kd in ("deflection", "position"):
+            r_, U_, _ = _point_params(P, pre, o.point, n)
+            y = (U_ @ eta[o.body])[o.component] if kd == "deflection" else tsub((R + A @ (r_ + U_ @ eta[o.body]))[o.component])
+        elif kd == "elongation":
+            (ra, Ua, _), (rb, Ub_, _) = _point_params(P, pre, o.points[0], n), _point_params(P, pre, o.points[1], n)
+            e_ = eta[o.body]
+            y = ca.norm_2(rb + Ub_ @ e_ - ra - Ua @ e_) - ca.norm_2(rb - ra)
+        elif kd == "modal":
+            if o.mode > n:
+                raise ValueError(f"outputs.{o.name}.mode: body {o.body} has {n} modes, got {o.mode}")
+            y = eta[o.body][o.mode - 1]
+        elif kd == "joint_coordinate":
+            y = tsub(jq[o.body][0])
+        elif kd == "joint_rate":
+            y = tsub(jq[o.body][1])
+        elif kd == "joint_reaction":
+            y = reac[sig_names.index(o.body)]
+        else:
+            raise ValueError(f"outputs.{o.name}.kind: {kd} is not available for jointed bodies")
+        ys.append(y)
+        y_names.append(o.name)
+    fns["outputs"] = output_function(name, t, x, p, acc_u, ys, mx)
+    layout = Layout("multibody", tuple(x_names), tuple(z_names), tuple(p_names), tuple(y_names),
+                    q.numel(), nw, 0, 0)
+    return CasadiModel(name, layout, fns)
+
+
+def _rodrigues_vec(th):
+    """Rotation matrix of the rotation vector ``th`` (exact; smooth at 0 via a series guard)."""
+    a2 = ca.dot(th, th)
+    K = ca.skew(th)
+    # sin(a)/a and (1-cos a)/a^2 with their Taylor series near 0
+    s1 = ca.if_else(a2 < 1e-8, 1 - a2 / 6, ca.sin(ca.sqrt(a2)) / ca.sqrt(a2 + 1e-300))
+    s2 = ca.if_else(a2 < 1e-8, 0.5 - a2 / 24, (1 - ca.cos(ca.sqrt(a2))) / (a2 + 1e-300))
+    return ca.SX.eye(3) + s1 * K + s2 * (K @ K)
+
+
+def initial_state_multibody(layout: Layout, scene) -> np.ndarray:
+    x = np.zeros(len(layout.x))
+    idx = {nm: i for i, nm in enumerate(layout.x)}
+    for b in scene.bodies:
+        j = b.joint
+        if j.type == "free":
+            ini = scene.initial
+            for a, v in zip("xyz", ini.position):
+                x[idx[f"{b.name}.R_{a}"]] = v
+            for a, v in zip("wxyz", ini.quaternion):
+                x[idx[f"{b.name}.quat_{a}"]] = v
+            qw, qx, qy, qz = ini.quaternion
+            A = np.array(ca.DM(_quat_matrix(ca.DM(ini.quaternion))))
+            for a, v in zip("xyz", A.T @ np.array(ini.velocity)):
+                x[idx[f"{b.name}.v_{a}"]] = v
+            for a, v in zip("xyz", ini.angular_velocity):
+                x[idx[f"{b.name}.omega_{a}"]] = v
+        elif f"{b.name}.q" in idx:
+            x[idx[f"{b.name}.q"]] = j.q0
+            x[idx[f"{b.name}.u"]] = j.u0
+        for key, vals in (("eta", b.initial_modes), ("etadot", b.initial_mode_rates)):
+            for i, v in enumerate(vals):
+                nm = f"{b.name}.{key}_{i+1}"
+                if nm not in idx:
+                    raise ValueError(f"bodies: body {b.name} has fewer modes than its initial_{'modes' if key == 'eta' else 'mode_rates'}")
+                x[idx[nm]] = v
+    return x

@@ -1,0 +1,178 @@
+"""Bodies joined by joints, against independent references.
+
+* rigid planar 2- and 3-link chains against sympy.physics.mechanics' KanesMethod,
+  derived inside the test and integrated with scipy;
+* a prescribed joint's reaction torque against the analytic pendulum torque;
+* a free (undriven) chain of flexible beams under gravity conserves energy, a
+  free-floating root with a jointed appendage conserves energy and momenta.
+"""
+
+import numpy as np
+import pytest
+import sympy as sp
+import sympy.physics.mechanics as me
+from scipy.integrate import solve_ivp
+
+from symflex.pipeline import build, prepare
+from symflex.run import simulate_scene
+from symflex.scene import parse_scene
+from symflex.simulate import Options
+
+G = 9.81
+LINKS = [  # mass, com x, inertia about com, length
+    (1.0, 0.5, 0.09, 1.0),
+    (0.6, 0.35, 0.03, 0.8),
+    (0.4, 0.3, 0.015, 0.6),
+]
+Q0 = [0.4, -0.3, 0.6]
+U0 = [0.0, 0.8, -0.5]
+
+
+def chain_scene(n):
+    lines = ["name: chain%d" % n, "planar: true", f"gravity: [0, {-G}, 0]", "bodies:"]
+    for i in range(n):
+        m, c, I, L = LINKS[i]
+        parent = "ground" if i == 0 else f"l{i}"
+        at = "[0, 0, 0]" if i == 0 else "end"
+        lines += [f"  - name: l{i+1}",
+                  f"    rigid: {{mass: {m}, com: [{c}, 0, 0], inertia: [0, 0, {I}], points: {{end: [{L}, 0, 0]}}}}",
+                  f"    joint: {{type: revolute, parent: {parent}, at: {at}, axis: [0, 0, 1], q0: {Q0[i]}, u0: {U0[i]}}}"]
+    lines.append("outputs:")
+    lines += [f"  q{i+1}: {{kind: joint_coordinate, body: l{i+1}}}" for i in range(n)]
+    lines += ["  energy: {kind: energy}",
+              "simulation: {t_end: 4.0, n_output: 81, integrator: idas, rtol: 1.0e-11, atol: 1.0e-13}"]
+    return parse_scene("\n".join(lines) + "\n", ".")
+
+
+def kane_reference(n, t_eval):
+    q = me.dynamicsymbols(f"q1:{n+1}")
+    u = me.dynamicsymbols(f"u1:{n+1}")
+    N = me.ReferenceFrame("N")
+    O = me.Point("O")
+    O.set_vel(N, 0)
+    frames, bodies, loads = [N], [], []
+    joint = O
+    for i in range(n):
+        m, c, I, L = LINKS[i]
+        A = me.ReferenceFrame(f"A{i}")
+        A.orient_axis(frames[-1], frames[-1].z, q[i])
+        A.set_ang_vel(frames[-1], u[i] * frames[-1].z)
+        cm = joint.locatenew(f"C{i}", c * A.x)
+        cm.v2pt_theory(joint, N, A)
+        body = me.RigidBody(f"B{i}", cm, A, m, (me.inertia(A, 0, 0, I), cm))
+        bodies.append(body)
+        loads.append((cm, -m * G * N.y))
+        nxt = joint.locatenew(f"J{i}", L * A.x)
+        nxt.v2pt_theory(joint, N, A)
+        joint = nxt
+        frames.append(A)
+    kane = me.KanesMethod(N, q_ind=q, u_ind=u, kd_eqs=[qi.diff() - ui for qi, ui in zip(q, u)])
+    kane.kanes_equations(bodies, loads)
+    Mf = sp.lambdify([q + u], kane.mass_matrix_full)
+    ff = sp.lambdify([q + u], kane.forcing_full)
+
+    def rhs(t, y):
+        return np.linalg.solve(np.array(Mf(y), dtype=float), np.array(ff(y), dtype=float).ravel())
+
+    sol = solve_ivp(rhs, (0, t_eval[-1]), Q0[:n] + U0[:n], t_eval=t_eval, method="DOP853", rtol=1e-12, atol=1e-14)
+    return sol.y[:n].T
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_rigid_chain_matches_kanes_method(n):
+    sc = chain_scene(n)
+    prep = prepare(sc)
+    res = simulate_scene(prep, build(prep))
+    ref = kane_reference(n, res.t)
+    # symflex's joint coordinates are relative angles, as in the Kane model
+    got = np.column_stack([res.output(f"q{i+1}") for i in range(n)])
+    err = np.abs(got - ref).max()
+    assert err < 1e-6, err
+    e = res.output("energy")
+    assert np.ptp(e) < 1e-8 * np.abs(e).max()
+
+
+def test_prescribed_joint_reaction_is_the_pendulum_torque():
+    m, c, I = 2.0, 0.4, 0.05
+    text = f"""
+name: driven
+planar: true
+gravity: [0, {-G}, 0]
+parameters: {{a: 0.7, w: 2.0}}
+bodies:
+  - name: arm
+    rigid: {{mass: {m}, com: [{c}, 0, 0], inertia: [0, 0, {I}]}}
+    joint: {{type: revolute, parent: ground, axis: [0, 0, 1], drive: prescribed, value: "a*sin(w*t)"}}
+outputs:
+  torque: {{kind: joint_reaction, body: arm}}
+  angle: {{kind: joint_coordinate, body: arm}}
+simulation: {{t_end: 3.0, n_output: 31}}
+"""
+    prep = prepare(parse_scene(text, "."))
+    res = simulate_scene(prep, build(prep))
+    th = 0.7 * np.sin(2.0 * res.t)
+    thdd = -0.7 * 4.0 * np.sin(2.0 * res.t)
+    expected = (I + m * c * c) * thdd + m * G * c * np.cos(th)
+    np.testing.assert_allclose(res.output("angle"), th, atol=1e-12)
+    np.testing.assert_allclose(res.output("torque"), expected, rtol=1e-9, atol=1e-9)
+
+
+FLEX_CHAIN = """
+name: flexchain
+planar: true
+gravity: [0, -9.81, 0]
+bodies:
+  - name: b1
+    beam: {length: 1.0, E: 7.0e+10, rho: 2700, A: 1.0e-4, I: 2.0e-9, ends: clamped-free, planes: [y], modes: 2}
+    joint: {type: revolute, parent: ground, axis: [0, 0, 1], q0: 0.2}
+    initial_modes: [0.01, 0.0]
+  - name: b2
+    beam: {length: 0.8, E: 7.0e+10, rho: 2700, A: 1.0e-4, I: 2.0e-9, ends: clamped-free, planes: [y], modes: 2}
+    joint: {type: revolute, parent: b1, at: tip, axis: [0, 0, 1], q0: -0.5, u0: 1.0}
+outputs:
+  energy: {kind: energy}
+  q2: {kind: joint_coordinate, body: b2}
+  tip_y: {kind: position, body: b2, point: tip, component: y}
+  defl: {kind: deflection, body: b1, point: tip, component: y}
+simulation: {t_end: 2.0, n_output: 201, integrator: adams, rtol: 1.0e-10, atol: 1.0e-12}
+"""
+
+
+def test_free_flexible_chain_conserves_energy():
+    prep = prepare(parse_scene(FLEX_CHAIN, "."))
+    res = simulate_scene(prep, build(prep))
+    e = res.output("energy")
+    scale = np.abs(res.y[:, 0]).max() + 1.0
+    assert np.ptp(e) < 1e-7 * scale, np.ptp(e)
+    assert np.ptp(res.output("defl")) > 1e-4        # the first link really vibrates
+    assert np.ptp(res.output("q2")) > 0.1
+
+
+def test_free_root_with_appendage_conserves_momenta():
+    text = """
+name: sat
+bodies:
+  - name: hub
+    rigid: {mass: 10.0, inertia: [1.0, 1.2, 1.5], points: {mount: [0.5, 0, 0]}}
+    joint: {type: free}
+  - name: panel
+    beam: {length: 2.0, E: 7.0e+10, rho: 2700, A: 1.0e-4, Iy: 2.0e-9, Iz: 3.0e-9, ends: clamped-free,
+           planes: [y, z], modes: 2}
+    joint: {type: revolute, parent: hub, at: mount, axis: [0, 1, 0], u0: 0.3}
+    initial_modes: [0.01, 0.0, 0.005, 0.0]
+initial: {angular_velocity: [0.1, 0.2, 0.3], velocity: [0.05, 0, 0]}
+outputs:
+  E: {kind: energy}
+  Px: {kind: linear_momentum, component: x}
+  Py: {kind: linear_momentum, component: y}
+  Hx: {kind: angular_momentum, component: x}
+  Hy: {kind: angular_momentum, component: y}
+  Hz: {kind: angular_momentum, component: z}
+simulation: {t_end: 2.0, n_output: 101, integrator: adams, rtol: 1.0e-10, atol: 1.0e-12}
+"""
+    prep = prepare(parse_scene(text, "."))
+    res = simulate_scene(prep, build(prep))
+    for nm in ("E", "Px", "Py", "Hx", "Hy", "Hz"):
+        y = res.output(nm)
+        scale = max(np.abs(res.y).max(), 1e-12)
+        assert np.ptp(y) < 1e-8 * scale, (nm, np.ptp(y))
