@@ -148,36 +148,49 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     s_sym, sd_sym = ca.vertcat(*sig) if sig else ca.SX(0, 1), ca.vertcat(*sigd) if sigd else ca.SX(0, 1)
     sdd_sym = ca.SX.sym("sddot", s_sym.numel())
 
-    # ---- recursive kinematics
+    # ---- recursive kinematics: pose (R, A) and body-frame velocities (v, omega) from the parent's.
+    # A child's frame is A_b = A_p A_rel with A_rel = D(theta_J) Rot(axis, q) A0; its origin is at
+    # rho = r_J + U eta_p (+ axis q for a prismatic joint) in the parent frame. Exactly:
+    #   v_b = A_rel^T (v_p + omega_p x rho + rho_dot),  omega_b = A_rel^T omega_p + vee(A_rel^T dA_rel/dt)
+    # where only the small relative transform is differentiated symbolically.
+    vel = {"ground": (ca.SX.zeros(3), ca.SX.zeros(3))}
     for bm in bodies:
         b, j = bm.spec, bm.spec.joint
-        n = bm.equations.structure.n_modes
         if j.type == "free":
             R = ca.vertcat(*[q[x_q.index(f"{b.name}.R_{a}")] for a in "xyz"])
             quat = ca.vertcat(*[q[x_q.index(f"{b.name}.quat_{a}")] for a in "wxyz"])
             pose[b.name] = (R, _quat_matrix(quat), None, None)
+            vel[b.name] = (ca.vertcat(*[u[x_u.index(f"{b.name}.v_{a}")] for a in "xyz"]),
+                           ca.vertcat(*[u[x_u.index(f"{b.name}.omega_{a}")] for a in "xyz"]))
             continue
+        Rp, Ap, _, _ = pose[j.parent]
+        vp, omp = vel[j.parent]
         if j.parent == "ground":
-            RJ, AJ = ca.DM(j.at), ca.SX.eye(3)
+            rho, DJ, rel_q, rel_qd = ca.DM(j.at), ca.SX.eye(3), [], []
         else:
-            Rp, Ap, _, _ = pose[j.parent]
             pm = next(x for x in bodies if x.spec.name == j.parent)
             npar = pm.equations.structure.n_modes
             r, U, Th = _point_params(P, f"{j.parent}.", j.at, npar)
             ep = eta[j.parent]
-            RJ = Rp + Ap @ (r + U @ ep)
-            AJ = Ap @ _rodrigues_vec(Th @ ep) if npar else Ap
+            rho = r + U @ ep
+            DJ = _rodrigues_vec(Th @ ep) if npar else ca.SX.eye(3)
+            rel_q, rel_qd = [ep], [etad[j.parent]]
         A0 = _quat_matrix(ca.DM(j.quaternion))
         k = ca.DM(j.axis)
+        if j.type in ("revolute", "prismatic"):
+            rel_q.append(jq[b.name][0])
+            rel_qd.append(jq[b.name][1])
         if j.type == "revolute":
-            A = AJ @ _rodrigues(k, jq[b.name][0]) @ A0
-            R = RJ
-        elif j.type == "prismatic":
-            A = AJ @ A0
-            R = RJ + AJ @ (k * jq[b.name][0])
+            Arel = DJ @ _rodrigues(k, jq[b.name][0]) @ A0
         else:
-            A, R = AJ @ A0, RJ
-        pose[b.name] = (R, A, None, None)
+            Arel = DJ @ A0
+            if j.type == "prismatic":
+                rho = rho + DJ @ (k * jq[b.name][0])
+        rq, rqd = (ca.vertcat(*rel_q), ca.vertcat(*rel_qd)) if rel_q else (ca.SX(0, 1), ca.SX(0, 1))
+        rho_dot = ca.jacobian(rho, rq) @ rqd if rel_q else ca.SX.zeros(3)
+        Arel_dot = ca.reshape(ca.jacobian(ca.vec(Arel), rq) @ rqd, 3, 3) if rel_q else ca.SX.zeros(3, 3)
+        pose[b.name] = (Rp + Ap @ rho, Ap @ Arel, None, None)
+        vel[b.name] = (Arel.T @ (vp + ca.cross(omp, rho) + rho_dot), Arel.T @ omp + _vee(Arel.T @ Arel_dot))
 
     # ---- body velocities, partial velocities and acceleration terms
     qe = ca.vertcat(q, s_sym)
@@ -194,14 +207,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         b, eqs = bm.spec, bm.equations
         n = eqs.structure.n_modes
         R, A, _, _ = pose[b.name]
-        if b.joint.type == "free":
-            v3 = ca.vertcat(*[u[x_u.index(f"{b.name}.v_{a}")] for a in "xyz"])
-            om3 = ca.vertcat(*[u[x_u.index(f"{b.name}.omega_{a}")] for a in "xyz"])
-        else:
-            Rdot = ca.jacobian(R, qe) @ qe_dot
-            Adot = ca.reshape(ca.jacobian(ca.vec(A), qe) @ qe_dot, 3, 3)
-            v3 = A.T @ Rdot
-            om3 = _vee(A.T @ Adot)
+        v3, om3 = vel[b.name]
         kept = [0, 1, 5] if planar else [0, 1, 2, 3, 4, 5]
         w = ca.vertcat(ca.vertcat(v3, om3)[kept], etad[b.name])
         J = ca.jacobian(w, u)

@@ -389,7 +389,9 @@ def plot_work_precision(result: dict, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 5))
     floor = 1e-17
     for m, marker in (("idas", "o"), ("cvodes", "s"), ("adams", "^"), ("rk", "D")):
-        rows = sorted((r for r in result["work_precision"] if r["method"] == m), key=lambda r: r["time_s"])
+        # in the order of the nominal work (tightening rtol, more RK steps), however noisy the times
+        rows = sorted((r for r in result["work_precision"] if r["method"] == m),
+                      key=lambda r: r["rtol_or_steps"] if m == "rk" else -r["rtol_or_steps"])
         if not rows:
             continue
         ax.loglog([r["time_s"] for r in rows], [max(r["error"], floor) for r in rows], marker=marker, lw=1,
@@ -428,7 +430,7 @@ def plot_models(result: dict, path: Path) -> None:
     ax.set_xlabel(f"integration wall time [s] ({o.method}, rtol {o.rtol:g}, atol {o.atol:g})")
     ax.set_ylabel(f"error against the scene's reference ({result['output']})")
     ax.set_title(f"{result['scene']}: model choices (blue: frames, orange: mode counts; "
-                 "hollow: different initial state)", fontsize=9)
+                 "hollow: not the scene's system, see the notes)", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     if rows:
         ax.margins(0.3)
