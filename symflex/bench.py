@@ -66,7 +66,7 @@ REF_METHODS = ("adams", "idas")   # the reference's method (the first that succe
 REF_MAX_STEPS = 10 ** 6   # max_num_steps of the reference and its checks
 ATOL_FACTOR = 1e-2        # atol = rtol * ATOL_FACTOR * state scale
 MAX_BEAM_MODES = 40       # what the scene validator allows per plane
-DIVERGED = 1.0           # a relative error above this is a diverged run, left out of the diagram
+DIVERGED = 1.0            # a relative error above this is a diverged run, left out of the diagram
 N_EVAL = 10000            # states per timed call of the mapped force function
 METHOD_LABELS = {"idas": "IDAS (BDF)", "cvodes": "CVODES (BDF)", "adams": "CVODES (Adams)", "rk": "RK4 (fixed step)"}
 
@@ -77,7 +77,6 @@ class Settings:
     rk_steps: tuple
     repeats: int
     mode_counts: tuple
-    frames: bool = True
 
 
 FULL = Settings(tolerances=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10), rk_steps=(1, 2, 4, 8, 16, 32),
@@ -347,7 +346,8 @@ def bench_scene(scene: Scene, out, quick: bool = False, target_error: float = 1e
 
 WP_COLUMNS = ["method", "rtol_or_steps", "steps", "time_s", "error"]
 MODEL_COLUMNS = ["label", "frame", "modes_setting", "n_modes", "total_ops", "force_instructions", "c_bytes",
-                 "derive_s", "lower_s", "generate_s", "compile_s", "eval_force_s", "sim_time_s", "steps", "error", "note"]
+                 "derive_s", "lower_s", "generate_s", "compile_s", "eval_force_s", "sim_time_s", "steps", "error",
+                 "note"]
 
 
 def _csv(rows, cols) -> str:

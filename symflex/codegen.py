@@ -144,6 +144,12 @@ def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeB
 
 def compile_bundle(bundle: CodeBundle, opt: str = "-O2", cc: str | None = None) -> Path:
     """Compile the bundle into ``lib<name>.so`` with the strict flags; returns its path."""
+    size = (bundle.directory / f"{bundle.name}.c").stat().st_size
+    limit = float(os.environ.get("SYMFLEX_MAX_C_MB", "200")) * 1e6
+    if size > limit:
+        raise BuildError(f"the generated C is {size / 1e6:.0f} MB, over the {limit / 1e6:.0f} MB limit "
+                         "(SYMFLEX_MAX_C_MB): the model is too large for a flat symbolic assembly; fewer bodies "
+                         "or modes, or raise the limit")
     cc = cc or os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
     if not cc:
         raise BuildError("no C compiler found (install gcc, or set CC)")

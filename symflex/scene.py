@@ -284,6 +284,9 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
     _check_tree(bodies)
     planar = r.boolean("planar", False)
     motion = _motion(r.sub("motion", {"type": "free"}), names)
+    if motion.kind == "prescribed" and bodies[0].frame != "attached":
+        raise SceneError(f"bodies[0].frame: a prescribed motion moves the frame the body is attached to, so it "
+                         f"needs frame: attached (another frame would move a different point), got {bodies[0].frame}")
     if bodies[0].joint is not None and motion.kind != "free":
         raise SceneError("motion: a scene of jointed bodies moves through its joints; remove motion "
                          "(or use type: free)")

@@ -4,7 +4,6 @@ and the recommendation keeps its promise (quick settings on the two-mass example
 import csv
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from symflex.bench import MODEL_COLUMNS, WP_COLUMNS, bench_scene, relative_error
