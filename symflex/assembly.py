@@ -23,11 +23,8 @@ import numpy as np
 
 from . import expr as ex
 from .lower import Lowering
-from .model import (Layout, CasadiModel, _quat_matrix, _quat_rate, _rodrigues, equation_functions,
-                    output_function)
-
-_EMPTY3 = None
-
+from .model import (CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, body_loads, equation_functions,
+                    output_function, point_params)
 
 @dataclass(frozen=True)
 class BodyModel:
@@ -40,15 +37,6 @@ class BodyModel:
 
 def _vee(S):
     return ca.vertcat(S[2, 1], S[0, 2], S[1, 0])
-
-
-def _point_params(P, prefix, pt, n):
-    r = ca.vertcat(*[P[f"{prefix}{pt}.r_{a}"] for a in "xyz"])
-    if not n:
-        return r, ca.SX(3, 0), ca.SX(3, 0)
-    U = ca.reshape(ca.vertcat(*[P[f"{prefix}{pt}.u{i+1}_{a}"] for i in range(n) for a in "xyz"]), 3, n)
-    Th = ca.reshape(ca.vertcat(*[P[f"{prefix}{pt}.th{i+1}_{a}"] for i in range(n) for a in "xyz"]), 3, n)
-    return r, U, Th
 
 
 def points_needed(scene) -> dict:
@@ -170,7 +158,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         else:
             pm = next(x for x in bodies if x.spec.name == j.parent)
             npar = pm.equations.structure.n_modes
-            r, U, Th = _point_params(P, f"{j.parent}.", j.at, npar)
+            r, U, Th = point_params(P, f"{j.parent}.", j.at, npar)
             ep = eta[j.parent]
             rho = r + U @ ep
             DJ = _rodrigues_vec(Th @ ep) if npar else ca.SX.eye(3)
@@ -195,7 +183,6 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     # ---- body velocities, partial velocities and acceleration terms
     qe = ca.vertcat(q, s_sym)
     qe_dot = ca.vertcat(qdot, sd_sym)
-    ue = ca.vertcat(u, sd_sym)
     M = ca.SX.zeros(u.numel(), u.numel())
     f = ca.SX.zeros(u.numel())
     reac = ca.SX.zeros(s_sym.numel())
@@ -225,33 +212,8 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         low = Lowering(env)
         c_eta = low(eqs.first_moment)
         m_b = low(eqs.invariants.m)
-        F, tau, Q = ca.SX.zeros(3), ca.SX.zeros(3), ca.SX.zeros(n)
-        if any(scene.gravity):
-            gB = A.T @ g
-            F += m_b * gB
-            tau += ca.cross(c_eta, gB)
-            if n:
-                Q += low(eqs.modal_first_moment).T @ gB
-        for ld in scene.loads:
-            if ld.body != b.name:
-                continue
-            val = ca.vertcat(*[ex.to_casadi(e_, pvals) for e_ in ld.value])
-            if ld.frame == "inertial":
-                val = A.T @ val
-            r_, U_, Th_ = _point_params(P, pre, ld.point, n) if ld.point else (ca.SX.zeros(3), ca.SX(3, n), ca.SX(3, n))
-            if ld.kind == "force":
-                F += val
-                tau += ca.cross(r_ + U_ @ eta[b.name], val)
-                if n:
-                    Q += U_.T @ val
-            else:
-                tau += val
-                if n:
-                    Q += Th_.T @ val
-        kv = (0, 1) if planar else (0, 1, 2)
-        kw = (2,) if planar else (0, 1, 2)
-        for s_, val in zip(eqs.loads, [F[a] for a in kv] + [tau[a] for a in kw] + [Q[i] for i in range(n)]):
-            low.memo[s_] = val
+        body_loads(low, eqs, A, g if any(scene.gravity) else None, [ld for ld in scene.loads if ld.body == b.name],
+                   lambda pt, pre=pre, n=n: point_params(P, pre, pt, n), eta[b.name], pvals, planar)
         Mb = low(eqs.mass_matrix)
         fb = low(eqs.forcing)
         if b.damping_ratio > 0:
@@ -316,10 +278,10 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         elif kd == "angular_velocity":
             y = tsub(om3[o.component])
         elif kd in ("deflection", "position"):
-            r_, U_, _ = _point_params(P, pre, o.point, n)
+            r_, U_, _ = point_params(P, pre, o.point, n)
             y = (U_ @ eta[o.body])[o.component] if kd == "deflection" else tsub((R + A @ (r_ + U_ @ eta[o.body]))[o.component])
         elif kd == "elongation":
-            (ra, Ua, _), (rb, Ub_, _) = _point_params(P, pre, o.points[0], n), _point_params(P, pre, o.points[1], n)
+            (ra, Ua, _), (rb, Ub_, _) = point_params(P, pre, o.points[0], n), point_params(P, pre, o.points[1], n)
             e_ = eta[o.body]
             y = ca.norm_2(rb + Ub_ @ e_ - ra - Ua @ e_) - ca.norm_2(rb - ra)
         elif kd == "modal":

@@ -22,7 +22,6 @@ import itertools
 import logging
 from dataclasses import dataclass, field
 
-import numpy as np
 import sympy as sp
 
 from .layout import SYM_PAIRS, Structure, forced_value, invariant_entries

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import sympy as sp
 
 from . import expr as ex
 from .equations import BodyEquations
@@ -99,6 +98,52 @@ def parameter_layout(scene: Scene, free_entries: list[str], n: int) -> tuple:
     if scene.body.damping_ratio > 0:
         names += [f"C_{i+1}_{j+1}" for i in range(n) for j in range(n)]
     return tuple(names)
+
+
+def point_params(P: dict, prefix: str, pt: str, n: int):
+    """A material point's position r, mode displacements U (3 x n) and rotations Th (3 x n) from the parameters."""
+    r = ca.vertcat(*[P[f"{prefix}{pt}.r_{a}"] for a in "xyz"])
+    if not n:
+        return r, ca.SX(3, 0), ca.SX(3, 0)
+    U = ca.reshape(ca.vertcat(*[P[f"{prefix}{pt}.u{i+1}_{a}"] for i in range(n) for a in "xyz"]), 3, n)
+    Th = ca.reshape(ca.vertcat(*[P[f"{prefix}{pt}.th{i+1}_{a}"] for i in range(n) for a in "xyz"]), 3, n)
+    return r, U, Th
+
+
+def body_loads(low: Lowering, eqs: BodyEquations, A, g, loads, point, eta, pvals: dict, planar: bool) -> None:
+    """Generalized loads on one body in body components, bound to the equations' load symbols in ``low``.
+
+    ``g`` is the inertial gravity vector (None: no gravity).
+
+    Gravity g (inertial): F = m A^T g, tau = c(eta) x A^T g, Q = S_eff^T A^T g. A force f at a
+    material point: F = f, tau = (r + U eta) x f, Q = U^T f; a torque: tau, Q = Th^T tau.
+    """
+    n = eqs.structure.n_modes
+    F, tau, Q = ca.SX.zeros(3), ca.SX.zeros(3), ca.SX.zeros(n)
+    if g is not None:
+        gB = A.T @ g
+        F += low(eqs.invariants.m) * gB
+        tau += ca.cross(low(eqs.first_moment), gB)
+        if n:
+            Q += low(eqs.modal_first_moment).T @ gB
+    for ld in loads:
+        val = ca.vertcat(*[ex.to_casadi(e, pvals) for e in ld.value])
+        if ld.frame == "inertial":
+            val = A.T @ val
+        r, U, Th = point(ld.point) if ld.point else (ca.SX.zeros(3), ca.SX(3, n), ca.SX(3, n))
+        if ld.kind == "force":
+            F += val
+            tau += ca.cross(r + U @ eta, val)
+            if n:
+                Q += U.T @ val
+        else:
+            tau += val
+            if n:
+                Q += Th.T @ val
+    kv = (0, 1) if planar else (0, 1, 2)
+    kw = (2,) if planar else (0, 1, 2)
+    for s_, val in zip(eqs.loads, [F[a] for a in kv] + [tau[a] for a in kw] + [Q[i] for i in range(n)]):
+        low.memo[s_] = val
 
 
 def _rodrigues(k, th):
@@ -274,46 +319,14 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
     low = Lowering(env)
     inv = eqs.invariants
     c_eta = low(eqs.first_moment)
-    S_num = low(eqs.modal_first_moment) if n else ca.SX(3, 0)
-    F = ca.SX.zeros(3)
-    tau = ca.SX.zeros(3)
-    Q = ca.SX.zeros(n)
     g = ca.vertcat(P["g_x"], P["g_y"], P["g_z"]) if any(scene.gravity) else ca.SX.zeros(3)
-    if any(scene.gravity):
-        gB = A.T @ g
-        F += low(inv.m) * gB
-        tau += ca.cross(c_eta, gB)
-        if n:
-            Q += S_num.T @ gB
 
     def point(pt):
-        r = ca.vertcat(*[P[f"{pt}.r_{a}"] for a in "xyz"])
-        U = ca.reshape(ca.vertcat(*[P[f"{pt}.u{i+1}_{a}"] for i in range(n) for a in "xyz"]), 3, n) if n else ca.SX(3, 0)
-        Th = ca.reshape(ca.vertcat(*[P[f"{pt}.th{i+1}_{a}"] for i in range(n) for a in "xyz"]), 3, n) if n else ca.SX(3, 0)
-        return r, U, Th
+        return point_params(P, "", pt, n)
 
-    for ld in scene.loads:
-        val = ca.vertcat(*[ex.to_casadi(e, pvals) for e in ld.value])
-        if ld.frame == "inertial":
-            val = A.T @ val
-        if ld.point:
-            r, U, Th = point(ld.point)
-        else:
-            r, U, Th = ca.SX.zeros(3), ca.SX(3, n), ca.SX(3, n)
-        if ld.kind == "force":
-            F += val
-            tau += ca.cross(r + U @ eta, val)
-            if n:
-                Q += U.T @ val
-        else:
-            tau += val
-            if n:
-                Q += Th.T @ val
+    body_loads(low, eqs, A, g if any(scene.gravity) else None, scene.loads, point, eta, pvals, scene.planar)
     kept_v = (0, 1) if scene.planar else (0, 1, 2)
     kept_w = (2,) if scene.planar else (0, 1, 2)
-    loads = [F[a] for a in kept_v] + [tau[a] for a in kept_w] + [Q[i] for i in range(n)]
-    for s, val in zip(eqs.loads, loads):
-        low.memo[s] = val
 
     M_full = low(eqs.mass_matrix)
     f_full = low(eqs.forcing)
@@ -400,7 +413,6 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
 def parameter_values(layout: Layout, entries: dict, body, scene: Scene, damping: np.ndarray | None) -> np.ndarray:
     """The numeric parameter vector in ``layout.p`` order."""
     vals = []
-    n = layout.n_modes
     for nm in layout.p:
         if nm in entries:
             vals.append(entries[nm])

@@ -31,7 +31,7 @@ from .bodies import build_body
 from .bodies.base import ModalBody
 from .frames import transform_body
 from .invariants import Invariants, compute_invariants
-from .layout import Structure, free_entries, numeric_entries, zero_pattern
+from .layout import Structure, numeric_entries, zero_pattern
 from .scene import Scene
 from .validate import SceneError
 

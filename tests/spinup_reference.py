@@ -48,23 +48,63 @@ Tip position in the hub frame: x_tip = D sum cos(beta_k), y_tip = D sum sin(beta
 
 Integration: scipy ``solve_ivp`` with Radau and an analytic Jacobian (the chain's highest
 frequencies grow like N^2, so an explicit method is step-limited by stability), split at t = Ts
-where the third derivative of theta jumps.
+where the third derivative of theta jumps. Q = 0 in the spin-up; a tip force fixed in the hub
+frame is available for static checks (``Chain.static_tip_load``).
+
+Defaults and accuracy: N = 80, Radau, rtol = atol = 1e-10 (about 2-3 s for 0..20 s). The
+spatial error is O(1/N^2); for N = 80 it is about 6e-5 m (t = 5 s) in tip deflection, and
+``extrapolate=True`` (Richardson with N/2) removes the leading term.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.optimize import fsolve
 
 # Kane, Ryan & Banerjee (1987) data
 BEAM = dict(L=8.0, E=6.8952e10, rho=2766.67, A=7.2968e-5, I=8.2189e-9)
 SPINUP = dict(Ts=15.0, Omega_s=4.0)
 T_END = 20.0
-DEFAULT_N = 40
+DEFAULT_N = 80
+
+
+@contextlib.contextmanager
+def single_threaded_blas():
+    """Run OpenBLAS single-threaded (Linux, best effort; a no-op where unavailable).
+
+    The matrices here are tiny (<= 2N+1); multi-threaded BLAS on a loaded machine makes the
+    integration up to 10x slower, single-threaded it is stable.
+    """
+    handles = []
+    try:
+        with open("/proc/self/maps") as fh:
+            libs = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.lower() and "/" in ln})
+        for path in libs:
+            lib = ctypes.CDLL(path)
+            for pre in ("scipy_", ""):
+                for suf in ("64_", ""):  # C interfaces (int by value)
+                    set_ = getattr(lib, f"{pre}openblas_set_num_threads{suf}", None)
+                    get_ = getattr(lib, f"{pre}openblas_get_num_threads{suf}", None)
+                    if set_ is not None and get_ is not None:
+                        handles.append((set_, int(get_())))
+                        break
+                else:
+                    continue
+                break
+    except Exception:  # pragma: no cover - non-Linux or unusual BLAS
+        handles = []
+    try:
+        for set_, _ in handles:
+            set_(ctypes.c_int(1))
+        yield
+    finally:
+        for set_, old in handles:
+            set_(ctypes.c_int(old))
 
 
 # ----------------------------------------------------------------------------------------
@@ -147,9 +187,9 @@ class Chain:
 
     # -- dynamics ---------------------------------------------------------------------
     def _parts(self, beta, betad, thd):
-        d = beta[:, None] - beta[None, :]
-        Cc = self.mC * np.cos(d)
-        S = self.mC * np.sin(d)
+        c, s = np.cos(beta), np.sin(beta)
+        Cc = self.mC * (np.outer(c, c) + np.outer(s, s))    # m C_ij cos(beta_i - beta_j)
+        S = self.mC * (np.outer(s, c) - np.outer(c, s))     # m C_ij sin(beta_i - beta_j)
         M = Cc + self.Jeye
         phid = thd + betad
         return Cc, S, M, phid
@@ -158,9 +198,12 @@ class Chain:
         n = self.n
         beta, betad = y[:n], y[n:2 * n]
         _, thd, thdd = motion(t)
-        _, S, M, phid = self._parts(beta, betad, thd)
-        h = -self.K @ beta - S @ phid**2
-        phidd = np.linalg.solve(M, h)
+        c, s = np.cos(beta), np.sin(beta)
+        M = self.mC * (np.outer(c, c) + np.outer(s, s)) + self.Jeye
+        p2 = (thd + betad) ** 2
+        # S p2 without forming S: S_ij = m C_ij (s_i c_j - c_i s_j)
+        Sp2 = s * (self.mC @ (c * p2)) - c * (self.mC @ (s * p2))
+        phidd = np.linalg.solve(M, -self.K @ beta - Sp2)
         out = np.empty_like(y)
         out[:n] = betad
         out[n:2 * n] = phidd - thdd
@@ -188,25 +231,35 @@ class Chain:
         Jm[2 * n, 0] = -self.k[0] * thd
         return Jm
 
-    def linear_frequencies(self, Omega=0.0, numerical=True, eps=1e-7):
+    def linearize(self, Omega=0.0, h=1e-30):
+        """Jacobian d(rhs)/d(beta, beta') about steady rotation at constant Omega, beta = 0.
+
+        Computed numerically from the full nonlinear right-hand side by the complex-step
+        method (exact to round-off: no subtractive cancellation, so it stays accurate for
+        large N where the chain is very stiff). Returns the (2n, 2n) state matrix.
+        """
+        n = self.n
+        motion = constant_spin(Omega)
+        A = np.empty((2 * n, 2 * n))
+        for j in range(2 * n):
+            y = np.zeros(2 * n + 1, dtype=complex)
+            y[j] = 1j * h
+            A[:, j] = self.rhs(0.0, y, motion)[:2 * n].imag / h
+        return A
+
+    def linear_frequencies(self, Omega=0.0, numerical=True):
         """Small-amplitude frequencies [rad/s] about steady rotation at constant Omega.
 
-        numerical=True: central-difference Jacobian of the full nonlinear right-hand side about
-        beta = 0 (the radial equilibrium); False: the closed form
-        K + Omega^2 m (diag(C 1) - C) with mass matrix M(0).
+        numerical=True: from the numerical linearization of the nonlinear model
+        (``linearize``); the state matrix is [[0, I], [-M^-1 Keff, -M^-1 G]] and G (the
+        gyroscopic part) vanishes at beta = 0 for this planar chain.
+        numerical=False: the closed form Keff = K + Omega^2 m (diag(C 1) - C), M = M(0).
         """
         n = self.n
         if numerical:
-            motion = constant_spin(Omega)
-            y0 = np.zeros(2 * n + 1)
-            A = np.empty((2 * n, 2 * n))
-            for j in range(2 * n):
-                dy = np.zeros(2 * n + 1)
-                dy[j] = eps
-                A[:, j] = (self.rhs(0.0, y0 + dy, motion) - self.rhs(0.0, y0 - dy, motion))[:2 * n] / (2 * eps)
-            # first-order form [0 I; -M^-1 Keff  -M^-1 G]; G = 0 here (planar, beta=0)
-            Keff = -A[n:, :n]
-            lam = np.linalg.eigvals(Keff)
+            A = self.linearize(Omega)
+            assert np.allclose(A[n:, n:], 0.0, atol=1e-12)
+            lam = np.linalg.eigvals(-A[n:, :n])
         else:
             M0 = self.mC + self.Jeye
             Kc = self.K + Omega**2 * (np.diag(self.mC.sum(axis=1)) - self.mC)
@@ -220,13 +273,21 @@ class Chain:
         """
         D = self.D
 
-        def res(beta):
-            return self.K @ beta - D * (-np.sin(beta) * Fx + np.cos(beta) * Fy)
-
-        def jres(beta):
-            return self.K - np.diag(D * (-np.cos(beta) * Fx - np.sin(beta) * Fy))
-
-        beta = fsolve(res, np.zeros(self.n), fprime=jres, xtol=1e-14)
+        # Newton's method with load continuation (load steps ~ P L^2 / EI)
+        alpha = math.hypot(Fx, Fy) * self.L**2 / self.EI
+        nsteps = 1 + int(math.ceil(alpha))
+        beta = np.zeros(self.n)
+        for lam in np.linspace(0.0, 1.0, nsteps + 1)[1:]:
+            fx, fy = lam * Fx, lam * Fy
+            for _ in range(100):
+                r = self.K @ beta - D * (-np.sin(beta) * fx + np.cos(beta) * fy)
+                Jr = self.K - np.diag(D * (-np.cos(beta) * fx - np.sin(beta) * fy))
+                step = np.linalg.solve(Jr, r)
+                beta -= step
+                if np.max(np.abs(step)) <= 1e-13 * (1.0 + np.max(np.abs(beta))):
+                    break
+            else:
+                raise RuntimeError("static Newton iteration did not converge")
         x, y = self.tip_hub(beta)
         return beta, x, y
 
@@ -251,17 +312,25 @@ def _beam_kwargs(beam):
     return kw
 
 
-def simulate(t_eval, n_segments=DEFAULT_N, method="Radau", rtol=1e-10, atol=1e-12, **beam):
-    """Integrate the spin-up; returns a dict of arrays at t_eval (sorted, within [0, ...]).
+def simulate(t_eval, n_segments=DEFAULT_N, method="Radau", rtol=1e-10, atol=1e-10, **beam):
+    """Integrate the spin-up from rest at t = 0; returns a dict of arrays at t_eval (>= 0).
 
-    keys: t, beta (n, nt), betad, x_tip, y_tip (hub frame), torque, work, kinetic, strain,
-    angular_momentum, theta, omega, nfev, njev, chain.
+    keys: t, beta (n, nt), betad, x_tip, y_tip (hub frame), torque, work (hub work since
+    t = 0), kinetic, strain, angular_momentum, theta, omega, nfev, njev, chain.
+    ``beam`` may override L, E, rho, A, I, rotary_inertia, root_factor, Ts, Omega_s.
+
+    Tolerances: rtol = atol = 1e-10 (angles in rad, rates in rad/s; a much smaller atol only
+    makes Radau stall on the near-zero components without changing any digit shown).
     """
-    t_eval = np.atleast_1d(np.asarray(t_eval, dtype=float))
+    t_in = np.atleast_1d(np.asarray(t_eval, dtype=float))
+    if t_in.ndim != 1 or np.any(t_in < 0):
+        raise ValueError("t_eval must be a 1-d array of times >= 0")
+    order = np.argsort(t_in, kind="stable")
+    t_eval = t_in[order]
     Ts = beam.get("Ts", SPINUP["Ts"])
     Om = beam.get("Omega_s", SPINUP["Omega_s"])
     kw = _beam_kwargs(beam)
-    key = (tuple(t_eval), n_segments, method, rtol, atol, tuple(sorted(kw.items())), Ts, Om)
+    key = (tuple(t_in), n_segments, method, rtol, atol, tuple(sorted(kw.items())), Ts, Om)
     if key in _CACHE:
         return _CACHE[key]
     chain = Chain(n_segments, **kw)
@@ -271,51 +340,73 @@ def simulate(t_eval, n_segments=DEFAULT_N, method="Radau", rtol=1e-10, atol=1e-1
         return hub_motion(t, Ts, Om)
 
     tf = float(t_eval.max())
-    breaks = [0.0] + ([Ts] if 0.0 < Ts < tf else []) + [tf]
+    breaks = [0.0] + ([Ts] if 0.0 < Ts < tf else []) + ([tf] if tf > 0 else [])
     y = np.zeros(2 * n + 1)
-    ys = np.full((2 * n + 1, t_eval.size), np.nan)
+    ys = np.zeros((2 * n + 1, t_eval.size))       # t = 0 entries stay at rest
     nfev = njev = 0
     opts = dict(method=method, rtol=rtol, atol=atol, args=(motion,))
     if method in ("Radau", "BDF", "LSODA"):
         opts["jac"] = chain.jac
-    for a, b in zip(breaks[:-1], breaks[1:]):
-        sel = (t_eval >= a) & (t_eval <= b) if a == 0.0 else (t_eval > a) & (t_eval <= b)
-        tp = np.union1d(t_eval[sel], [b])
-        sol = solve_ivp(chain.rhs, (a, b), y, t_eval=tp, **opts)
-        if not sol.success:
-            raise RuntimeError(sol.message)
-        ys[:, sel] = sol.y[:, np.isin(tp, t_eval[sel])]
-        y = sol.y[:, -1]
-        nfev += sol.nfev
-        njev += sol.njev
+    with single_threaded_blas():
+        for a, b in zip(breaks[:-1], breaks[1:]):
+            sel = (t_eval > a) & (t_eval <= b)
+            tp = np.union1d(t_eval[sel], [b])
+            sol = solve_ivp(chain.rhs, (a, b), y, t_eval=tp, **opts)
+            if not sol.success:
+                raise RuntimeError(sol.message)
+            ys[:, sel] = sol.y[:, np.searchsorted(tp, t_eval[sel])]
+            y = sol.y[:, -1]
+            nfev += sol.nfev
+            njev += sol.njev
+    inv = np.empty_like(order)
+    inv[order] = np.arange(order.size)
+    ys = ys[:, inv]                                   # back to the caller's order
     beta, betad, work = ys[:n], ys[n:2 * n], ys[2 * n]
-    th, om, _ = hub_motion(t_eval, Ts, Om)
+    th, om, _ = hub_motion(t_in, Ts, Om)
+    th, om = np.atleast_1d(th), np.atleast_1d(om)
     x, yt = chain.tip_hub(beta)
     phid = betad + om[None, :]
-    kin = np.array([chain.kinetic(beta[:, i], phid[:, i]) for i in range(t_eval.size)])
-    stn = np.array([chain.strain(beta[:, i]) for i in range(t_eval.size)])
-    H = np.array([chain.angular_momentum(beta[:, i], phid[:, i]) for i in range(t_eval.size)])
-    out = dict(t=t_eval, beta=beta, betad=betad, x_tip=x, y_tip=yt,
+    kin = np.array([chain.kinetic(beta[:, i], phid[:, i]) for i in range(t_in.size)])
+    stn = np.array([chain.strain(beta[:, i]) for i in range(t_in.size)])
+    H = np.array([chain.angular_momentum(beta[:, i], phid[:, i]) for i in range(t_in.size)])
+    out = dict(t=t_in, beta=beta, betad=betad, x_tip=x, y_tip=yt,
                torque=-chain.k[0] * beta[0], work=work, kinetic=kin, strain=stn,
                angular_momentum=H, theta=th, omega=om, nfev=nfev, njev=njev, chain=chain)
     _CACHE[key] = out
     return out
 
 
-def tip_deflection(t_eval, n_segments=DEFAULT_N, return_x=False, **beam):
+def _quantity(name, t_eval, n_segments, extrapolate, beam):
+    f = simulate(t_eval, n_segments, **beam)[name]
+    if not extrapolate:
+        return f.copy()
+    if n_segments % 2:
+        raise ValueError("extrapolate=True needs an even n_segments")
+    # the chain converges like 1/N^2: Richardson from N/2 and N
+    g = simulate(t_eval, n_segments // 2, **beam)[name]
+    return (4.0 * f - g) / 3.0
+
+
+def tip_deflection(t_eval, n_segments=DEFAULT_N, return_x=False, extrapolate=False, **beam):
     """Hub-frame y coordinate of the tip (in-plane transverse deflection) at t_eval [m].
 
-    With return_x=True returns (x_tip, y_tip) (x along the undeformed beam axis).
+    return_x=True returns (x_tip, y_tip), x along the undeformed beam axis (hub frame).
+    extrapolate=True returns the Richardson extrapolation (4 f(N) - f(N/2)) / 3.
     """
-    r = simulate(t_eval, n_segments, **beam)
-    return (r["x_tip"], r["y_tip"]) if return_x else r["y_tip"]
+    y = _quantity("y_tip", t_eval, n_segments, extrapolate, beam)
+    if return_x:
+        return _quantity("x_tip", t_eval, n_segments, extrapolate, beam), y
+    return y
 
 
-def tip_axial(t_eval, n_segments=DEFAULT_N, **beam):
+def tip_axial(t_eval, n_segments=DEFAULT_N, extrapolate=False, **beam):
     """Hub-frame x coordinate of the tip [m] (L minus the foreshortening)."""
-    return simulate(t_eval, n_segments, **beam)["x_tip"]
+    return _quantity("x_tip", t_eval, n_segments, extrapolate, beam)
 
 
-def hub_torque(t_eval, n_segments=DEFAULT_N, **beam):
-    """Torque about z [N m] the hub applies to the beam to drive the prescribed motion."""
-    return simulate(t_eval, n_segments, **beam)["torque"]
+def hub_torque(t_eval, n_segments=DEFAULT_N, extrapolate=False, **beam):
+    """Torque about z [N m] the hub applies to the beam to drive the prescribed motion.
+
+    tau = dH/dt = -k_1 beta_1 (root bending moment; hub inertia itself not included).
+    """
+    return _quantity("torque", t_eval, n_segments, extrapolate, beam)

@@ -4,8 +4,6 @@ sympy (the derivation), CasADi SX (the lowering) and the compiled C library
 must give the same mass matrix and force vector at random states to 1e-12.
 """
 
-import filecmp
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -13,9 +11,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-import sympy as sp
 
-from symflex.codegen import CFLAGS, compile_bundle
+from symflex.codegen import CFLAGS
 from symflex.equations import derive
 from symflex.model import build_model
 from symflex.pipeline import build, generate, parameter_vector, prepare

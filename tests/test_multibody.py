@@ -16,7 +16,6 @@ from scipy.integrate import solve_ivp
 from symflex.pipeline import build, prepare
 from symflex.run import simulate_scene
 from symflex.scene import parse_scene
-from symflex.simulate import Options
 
 G = 9.81
 LINKS = [  # mass, com x, inertia about com, length

@@ -336,7 +336,14 @@ def test_motion_initial_loads_outputs():
     assert out["m"].mode == 2 and out["e"].points == ("root", "tip")
 
 
-@pytest.mark.parametrize("kind", sorted(OUTPUT_KINDS))
+def test_joint_output_kinds_need_a_joint():
+    from symflex.scene import JOINT_OUTPUTS
+    for kind in JOINT_OUTPUTS:
+        with pytest.raises(SceneError, match=re.escape("outputs.o.kind: ") + ".*needs a body with a revolute"):
+            parse_scene(BEAM + "outputs:\n  o: {kind: " + kind + "}\n")
+
+
+@pytest.mark.parametrize("kind", sorted(k for k in OUTPUT_KINDS if not k.startswith("joint_")))
 def test_output_kind_requirements(kind):
     """Each kind takes exactly the keys OUTPUT_KINDS says (as documented); any other key is an error."""
     need_c, need_p, need_pp, need_m = OUTPUT_KINDS[kind]

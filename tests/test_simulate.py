@@ -10,7 +10,7 @@ import pytest
 from symflex.cli import main
 from symflex.pipeline import build, prepare
 from symflex.run import simulate_scene
-from symflex.scene import load_scene, parse_scene
+from symflex.scene import parse_scene
 from symflex.simulate import Options, SimulationError
 
 ROOT = Path(__file__).resolve().parent.parent
