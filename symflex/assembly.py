@@ -256,7 +256,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     x_names = x_q + x_u
     nw = u.numel()
     fns, z_names, mx = equation_functions(name, t, x, p, qdot, M, f, ca.SX(0, nw), ca.SX(0, 1), ca.SX(0, 1),
-                                          ca.SX(0, 0), x_names, [])
+                                          ca.SX(0, 0), x_names, [], scene.jacobian)
 
     ys, y_names = [], []
     sig_names = [bm.spec.name for bm in bodies if bm.spec.joint.drive == "prescribed"

@@ -111,6 +111,14 @@ def function_table(model: CasadiModel) -> list[dict]:
     return rows
 
 
+def resolve_opt(opt: str, c_bytes: int) -> str:
+    """``auto``: -O2 for up to 1 MB of C, -O1 up to 3 MB, -O0 beyond (gcc's optimiser is superlinear in
+    function size: 4 MB of generated C took 135 s at -O2, 16 s at -O1, 7.5 s at -O0 here)."""
+    if opt != "auto":
+        return opt
+    return "-O2" if c_bytes <= 1_000_000 else "-O1" if c_bytes <= 3_000_000 else "-O0"
+
+
 def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeBundle:
     """Write the C project of ``model`` into ``directory`` (created if needed)."""
     directory = Path(directory)
@@ -128,7 +136,7 @@ def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeB
     write_atomic(directory / f"{name}.h", h_src)
     table = function_table(model)
     ctx = {"name": name, "NAME": name.upper(), "layout": model.layout.to_dict(), "functions": table,
-           "cflags": " ".join(CFLAGS), "opt": manifest.get("opt_level", "-O2"),
+           "cflags": " ".join(CFLAGS), "opt": resolve_opt(manifest.get("opt_level", "auto"), len(c_src)),
            "sources": [cname, f"{name}_model.c"]}
     env = _env()
     files = [cname, f"{name}.h"]
@@ -137,13 +145,14 @@ def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeB
         write_atomic(directory / fn, env.get_template(tpl).render(**ctx))
         files.append(fn)
     full_manifest = dict(manifest, name=name, layout=model.layout.to_dict(), functions=table,
-                         files=sorted(files), c_bytes=len(c_src))
+                         files=sorted(files), c_bytes=len(c_src), opt_level_used=ctx["opt"])
     write_atomic(directory / "manifest.json", json.dumps(full_manifest, indent=2, sort_keys=True) + "\n")
     return CodeBundle(directory, name, tuple(sorted(files)), full_manifest)
 
 
-def compile_bundle(bundle: CodeBundle, opt: str = "-O2", cc: str | None = None) -> Path:
+def compile_bundle(bundle: CodeBundle, opt: str = "auto", cc: str | None = None) -> Path:
     """Compile the bundle into ``lib<name>.so`` with the strict flags; returns its path."""
+    opt = resolve_opt(opt, bundle.manifest.get("c_bytes", 0)) if opt == "auto" else opt
     size = (bundle.directory / f"{bundle.name}.c").stat().st_size
     limit = float(os.environ.get("SYMFLEX_MAX_C_MB", "200")) * 1e6
     if size > limit:

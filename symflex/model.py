@@ -192,8 +192,23 @@ def state_jacobian(f: ca.Function) -> ca.Function:
     return _jacobian_signature(f, blocks, ins, ca.SX)
 
 
-def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambda_names):
+JACOBIAN_LIMIT = 20000  # DAE residual instructions above which "auto" leaves the Jacobian to finite differences
+
+
+def symbolic_jacobian(mode: str, dae: ca.Function) -> bool:
+    """Whether to generate the integrators' Jacobians symbolically (``build.jacobian``)."""
+    if mode == "auto":
+        return dae.n_instructions() <= JACOBIAN_LIMIT
+    return mode == "symbolic"
+
+
+def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambda_names, jacobian="auto"):
     """The named functions of ``M wdot + B^T lambda = f`` (index-1 form), shared by all model builders.
+
+    ``jacobian``: ``symbolic`` generates ``jac_<name>_dae`` and ``jac_<name>_ode`` (exact, fast to
+    evaluate; their code grows much faster than the residual's), ``finite_difference`` leaves
+    them out (the loaded functions then differentiate by finite differences), ``auto`` chooses by
+    the size of the residual.
 
     Returns (functions, z names, (t, x, p, solution) as MX for output functions that need accelerations).
     """
@@ -226,6 +241,8 @@ def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambd
     fns["ode"] = ca.Function(f"{name}_ode", [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)],
                              [ca.vertcat(qdm, solm[:nw]), mx_empty, mx_empty, mx_empty], *dae_io)
     fns["accel"] = ca.Function(f"{name}_accel", [tm, xm, pm], [solm], ["t", "x", "p"], ["z"])
+    if not symbolic_jacobian(jacobian, fns["dae"]):
+        return fns, z_names, (tm, xm, pm, solm)
     fns["jac_dae"] = state_jacobian(fns["dae"])
     # d(ode)/dx without differentiating through the solve: with K z = r and alg = K z - r,
     # dz/dx = -K^-1 d(alg)/dx at z = K^-1 r. One SX Jacobian (that of the DAE) serves both.
@@ -351,7 +368,8 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
     else:
         h, Bh, B, bias = ca.SX(0, 1), ca.SX(0, n), ca.SX(0, nw), ca.SX(0, 1)
     fns, z_names, (tm, xm, pm, solm) = equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names,
-                                                         [f"lambda_{a}" for a in st.constraint_axes])
+                                                         [f"lambda_{a}" for a in st.constraint_axes],
+                                                         scene.jacobian)
     acc = ca.SX.sym("acc", nw)   # wdot, an input of the output function where reactions need it
 
     # outputs

@@ -114,7 +114,7 @@ def content_digest(scene: Scene, structures, opt_level: str | None = None) -> st
         "loads": repr(scene.loads), "outputs": repr(scene.outputs), "parameters": list(scene.parameters),
         "gravity": bool(any(scene.gravity)), "damping": scene.body.damping_ratio > 0,
         "points": repr(points_needed(scene)) if scene.jointed else point_names(scene),
-        "opt": opt_level or scene.opt_level, "name": scene.name,
+        "opt": opt_level or scene.opt_level, "name": scene.name, "jacobian": scene.jacobian,
     }
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
@@ -279,6 +279,7 @@ def generate(prep: Prepared, directory: Path, progress=None, eqs=None):
     manifest = {"digest": prep.digest, "symflex": __version__, "casadi": ca.__version__,
                 "structure": prep.structure.key(),
                 "opt_level": prep.scene.opt_level, "counts": eqs.counts, "scene": prep.scene.name}
+    manifest["jacobians"] = "symbolic" if "jac_dae" in model.functions else "finite_difference"
     bundle = _generate(model, directory, manifest)
     timings["generate_s"] = time.perf_counter() - tic
     return bundle, eqs, timings
@@ -299,7 +300,7 @@ def build(prep: Prepared, cache: Path | None = None, progress=None) -> Build:
             return Build(d, lib, manifest, True, {})
     bundle, _, timings = generate(prep, d, progress)
     tic = time.perf_counter()
-    say(f"compiling ({prep.scene.opt_level}, {bundle.manifest['c_bytes'] / 1024:.0f} kB of C)")
+    say(f"compiling ({bundle.manifest['opt_level_used']}, {bundle.manifest['c_bytes'] / 1024:.0f} kB of C)")
     compile_bundle(bundle, prep.scene.opt_level)
     timings["compile_s"] = time.perf_counter() - tic
     return Build(d, bundle.library, bundle.manifest, False, timings)

@@ -31,7 +31,8 @@ class RunResult:
 
 
 def load_model(b: Build) -> LoadedModel:
-    return LoadedModel(b.library, b.manifest["name"], Layout.from_dict(b.manifest["layout"]))
+    return LoadedModel(b.library, b.manifest["name"], Layout.from_dict(b.manifest["layout"]),
+                       finite_differences=b.manifest.get("jacobians") == "finite_difference")
 
 
 def initial_x(scene: Scene, layout: Layout) -> np.ndarray:

@@ -164,8 +164,9 @@ class Scene:
     loads: tuple
     outputs: tuple
     simulation: Simulation
-    opt_level: str = "-O2"
+    opt_level: str = "auto"
     analysis: Analysis = Analysis()
+    jacobian: str = "auto"
     text: str = field(default="", repr=False)
 
     @property
@@ -298,7 +299,8 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
     simulation = _simulation(r.sub("simulation", {}))
     analysis = _analysis(r.sub("analysis", {}), params)
     bopt = r.sub("build", {})
-    opt = bopt.string("optimization", "-O2", choices=("-O0", "-O1", "-O2", "-O3"))
+    opt = bopt.string("optimization", "auto", choices=("auto", "-O0", "-O1", "-O2", "-O3"))
+    jac = bopt.string("jacobian", "auto", choices=("auto", "symbolic", "finite_difference"))
     r.finish()
     if planar:
         if abs(gravity[2]) > 0:
@@ -314,7 +316,7 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
                     raise SceneError(f"loads[{i}].value[{j}]: a planar scene takes in-plane forces and z torques "
                                      f"only, so this component must be 0, got {_show(data['loads'][i]['value'][j])}")
     return Scene(name, directory, params, bodies, planar, motion, initial, gravity, loads, outputs, simulation,
-                 opt, analysis, text)
+                 opt_level=opt, analysis=analysis, jacobian=jac, text=text)
 
 
 def _check_tree(bodies) -> None:

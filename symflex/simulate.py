@@ -56,15 +56,17 @@ class SimulationResult:
 class LoadedModel:
     """The functions of a compiled model library, loaded with ``casadi.external``."""
 
-    def __init__(self, library: str | Path, name: str, layout: Layout):
+    def __init__(self, library: str | Path, name: str, layout: Layout, finite_differences: bool = False):
         self.library = str(library)
         self.name = name
         self.layout = layout
+        self.finite_differences = finite_differences   # no jac_* in the library: derivatives by FD
         self._cache: dict = {}
 
     def function(self, key: str) -> ca.Function:
         if key not in self._cache:
-            self._cache[key] = ca.external(f"{self.name}_{key}", self.library)
+            opts = {"enable_fd": True} if self.finite_differences else {}
+            self._cache[key] = ca.external(f"{self.name}_{key}", self.library, opts)
         return self._cache[key]
 
     def consistent_z(self, t0: float, x0: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -289,7 +289,7 @@ def test_beam_defaults(tmp_path):
     assert sc.gravity == (0.0, 0.0, 0.0) and sc.loads == () and sc.outputs == ()
     assert sc.simulation == Simulation(t_end=1.0, n_output=201, integrator="idas", rtol=1e-8, atol=1e-10,
                                        rk_steps=10, max_num_steps=100000)
-    assert sc.opt_level == "-O2"
+    assert sc.opt_level == "auto" and sc.jacobian == "auto"
 
 
 def test_null_takes_default_and_iy_iz():
@@ -412,6 +412,7 @@ def test_docs_mention_every_key():
                "file mass stiffness nodes dofs clamped_nodes damping_ratio frame planar motion position axis angle "
                "initial quaternion orientation velocity angular_velocity mode_rates gravity loads type point value "
                "outputs component mode simulation t_end n_output integrator rtol atol rk_steps max_num_steps "
-               "build optimization parameters bodies name".split())
+               "build optimization jacobian parameters bodies name joint parent at drive q0 u0 initial_modes "
+               "initial_mode_rates geometric_stiffening analysis sweep frequencies frequency_scale com inertia".split())
     for w in words:
         assert f"`{w}" in doc, w

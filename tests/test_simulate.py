@@ -67,3 +67,19 @@ def test_run_writes_csv_summary_and_plot(tmp_path, capsys):
     # the second run reuses the build
     assert main(["run", str(ROOT / "examples" / "two_mass.yaml"), "--out", str(tmp_path), "-q", "--no-plot"]) == 0
     assert json.loads((tmp_path / "summary.json").read_text())["build"]["reused"] is True
+
+
+def test_finite_difference_jacobians_give_the_same_motion(tmp_path):
+    """build.jacobian: finite_difference leaves jac_* out of the library; IDAS/CVODES then use FD."""
+    text = (ROOT / "examples" / "spin_up_beam.yaml").read_text() + "build: {jacobian: finite_difference}\n"
+    p_fd = prepare(parse_scene(text, ROOT / "examples"))
+    b_fd = build(p_fd, tmp_path)
+    assert b_fd.manifest["jacobians"] == "finite_difference"
+    assert not any(f["key"].startswith("jac_") for f in b_fd.manifest["functions"])
+    p_sym = prepare(parse_scene(text.replace("finite_difference", "symbolic"), ROOT / "examples"))
+    b_sym = build(p_sym, tmp_path)
+    assert b_sym.manifest["jacobians"] == "symbolic"
+    for m in ("idas", "cvodes"):
+        a = simulate_scene(p_fd, b_fd, Options(m, 1e-8, 1e-10)).output("tip_deflection")
+        c = simulate_scene(p_sym, b_sym, Options(m, 1e-8, 1e-10)).output("tip_deflection")
+        assert np.abs(a - c).max() < 1e-6
