@@ -6,6 +6,7 @@
     symflex generate SCENE --out DIR             write the C project (and compile it with --compile)
     symflex equations SCENE [--frame F|all] [--out DIR]   LaTeX of the simplified equations
     symflex modes SCENE [--out DIR]              natural frequencies about a steady motion, Campbell sweep
+    symflex bench SCENE --out DIR [--quick]      work-precision report, model axis, recommendation
 """
 
 from __future__ import annotations
