@@ -23,8 +23,8 @@ import numpy as np
 
 from . import expr as ex
 from .lower import Lowering
-from .model import (CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, body_loads, equation_functions,
-                    output_function, point_params)
+from .model import (CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, body_loads, common_output,
+                    equation_functions, output_function, point_params)
 
 @dataclass(frozen=True)
 class BodyModel:
@@ -261,33 +261,15 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     ys, y_names = [], []
     sig_names = [bm.spec.name for bm in bodies if bm.spec.joint.drive == "prescribed"
                  and bm.spec.joint.type in ("revolute", "prismatic")]
+    totals = {"energy": energy, "kinetic_energy": Tsum, "strain_energy": Usum}
     for o in scene.outputs:
         R, A, v3, om3, n = per_body[o.body]
         pre = f"{o.body}."
         kd = o.kind
-        if kd == "energy":
-            y = energy
-        elif kd == "kinetic_energy":
-            y = Tsum
-        elif kd == "strain_energy":
-            y = Usum
-        elif kd == "linear_momentum":
-            y = PN[o.component]
-        elif kd == "angular_momentum":
-            y = HN[o.component]
-        elif kd == "angular_velocity":
-            y = tsub(om3[o.component])
-        elif kd in ("deflection", "position"):
-            r_, U_, _ = point_params(P, pre, o.point, n)
-            y = (U_ @ eta[o.body])[o.component] if kd == "deflection" else tsub((R + A @ (r_ + U_ @ eta[o.body]))[o.component])
-        elif kd == "elongation":
-            (ra, Ua, _), (rb, Ub_, _) = point_params(P, pre, o.points[0], n), point_params(P, pre, o.points[1], n)
-            e_ = eta[o.body]
-            y = ca.norm_2(rb + Ub_ @ e_ - ra - Ua @ e_) - ca.norm_2(rb - ra)
-        elif kd == "modal":
-            if o.mode > n:
-                raise ValueError(f"outputs.{o.name}.mode: body {o.body} has {n} modes, got {o.mode}")
-            y = eta[o.body][o.mode - 1]
+        y = common_output(o, totals, PN, HN, (R, A, om3, eta[o.body], n),
+                          lambda pt, pre=pre, n=n: point_params(P, pre, pt, n))
+        if y is not None:
+            y = tsub(y)
         elif kd == "joint_coordinate":
             y = tsub(jq[o.body][0])
         elif kd == "joint_rate":

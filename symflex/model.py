@@ -146,6 +146,35 @@ def body_loads(low: Lowering, eqs: BodyEquations, A, g, loads, point, eta, pvals
         low.memo[s_] = val
 
 
+def common_output(o, totals: dict, PN, HN, body, point):
+    """The output kinds single-body and jointed models share; None for the others.
+
+    ``totals``: energy, kinetic_energy, strain_energy; PN, HN: inertial momenta; ``body``:
+    (R, A, omega, eta, n) of the output's body; ``point(name) -> (r, U, Th)``.
+    """
+    R, A, om3, eta, n = body
+    kd = o.kind
+    if kd in totals:
+        return totals[kd]
+    if kd == "angular_velocity":
+        return om3[o.component]
+    if kd == "linear_momentum":
+        return PN[o.component]
+    if kd == "angular_momentum":
+        return HN[o.component]
+    if kd in ("deflection", "position"):
+        r, U, _ = point(o.point)
+        return (U @ eta)[o.component] if kd == "deflection" else (R + A @ (r + U @ eta))[o.component]
+    if kd == "elongation":
+        (ra, Ua, _), (rb, Ub, _) = point(o.points[0]), point(o.points[1])
+        return ca.norm_2(rb + Ub @ eta - ra - Ua @ eta) - ca.norm_2(rb - ra)
+    if kd == "modal":
+        if o.mode > n:
+            raise ValueError(f"outputs.{o.name}.mode: the body has {n} modes, got {o.mode}")
+        return eta[o.mode - 1]
+    return None
+
+
 def _rodrigues(k, th):
     K = ca.SX(3, 3)
     K[0, 1], K[0, 2], K[1, 0], K[1, 2], K[2, 0], K[2, 1] = -k[2], k[1], k[2], -k[0], -k[1], k[0]
@@ -386,30 +415,12 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
         for i, row in enumerate(list(kept_v) + [3 + a for a in kept_w]):
             reac3[row] = reac[i]
     ys, y_names = [], []
+    totals = {"energy": T + Uel + Vg, "kinetic_energy": T, "strain_energy": Uel}
     for o in scene.outputs:
         kd = o.kind
-        if kd == "energy":
-            y = T + Uel + Vg
-        elif kd == "kinetic_energy":
-            y = T
-        elif kd == "strain_energy":
-            y = Uel
-        elif kd == "angular_velocity":
-            y = om3[o.component]
-        elif kd == "linear_momentum":
-            y = PN[o.component]
-        elif kd == "angular_momentum":
-            y = HN[o.component]
-        elif kd in ("deflection", "position"):
-            r, U, _ = point(o.point)
-            y = (U @ eta)[o.component] if kd == "deflection" else (R + A @ (r + U @ eta))[o.component]
-        elif kd == "elongation":
-            (ra, Ua, _), (rb, Ub, _) = point(o.points[0]), point(o.points[1])
-            y = ca.norm_2(rb + Ub @ eta - ra - Ua @ eta) - ca.norm_2(rb - ra)
-        elif kd == "modal":
-            if o.mode > n:
-                raise ValueError(f"outputs.{o.name}.mode: the body has {n} modes, got {o.mode}")
-            y = eta[o.mode - 1]
+        y = common_output(o, totals, PN, HN, (R, A, om3, eta, n), point)
+        if y is not None:  # a kind shared with jointed models
+            pass
         elif kd == "reaction_force":
             y = reac3[o.component]
         elif kd == "reaction_torque":
