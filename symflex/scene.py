@@ -384,7 +384,8 @@ def _body(r: Reader, directory: Path, names=()) -> BodySpec:
                    ends=s.string("ends", "free-free", choices=("clamped-free", "free-free", "pinned-free")),
                    planes=tuple(_planes(s)), n_modes=s.number("modes", 4, min=0, max=40, integer=True),
                    axial_modes=s.number("axial_modes", 0, min=0, max=20, integer=True),
-                   geometric_stiffening=s.boolean("geometric_stiffening", False))
+                   geometric_stiffening=s.boolean("geometric_stiffening", False),
+                   tip_mass=s.number("tip_mass", 0.0, min=0), tip_inertia=s.number("tip_inertia", 0.0, min=0))
         if src["geometric_stiffening"] and src["ends"] == "free-free":
             raise s.error("geometric_stiffening", "needs ends clamped-free or pinned-free (a root that does not "
                                                    "move axially), got ends free-free")

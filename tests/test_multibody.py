@@ -175,3 +175,35 @@ simulation: {t_end: 2.0, n_output: 101, integrator: adams, rtol: 1.0e-10, atol: 
         y = res.output(nm)
         scale = max(np.abs(res.y).max(), 1e-12)
         assert np.ptp(y) < 1e-8 * scale, (nm, np.ptp(y))
+
+
+def test_clamped_modes_with_tip_mass_match_the_characteristic_equation():
+    """Cantilever with tip mass M_t (ratio r = M_t / rho A L): 1 + cos b cosh b + r b (cos b sinh b - sin b cosh b) = 0."""
+    from scipy.optimize import brentq
+
+    from symflex.bodies.beam import beam_body
+    for r in (0.5, 2.0):
+        b = beam_body("b", length=1.0, E=1.0, rho=1.0, A=1.0, Iy=1.0, ends="clamped-free", planes=["y"],
+                      n_modes=3, tip_mass=r)
+
+        def g(x):
+            return 1 / np.cosh(x) + np.cos(x) + r * x * (np.cos(x) * np.tanh(x) - np.sin(x))
+        xs = np.linspace(0.01, 12, 6000)
+        v = g(xs)
+        roots = np.array([brentq(g, xs[i], xs[i + 1]) for i in range(len(xs) - 1) if v[i] * v[i + 1] < 0][:3])
+        rel = np.abs(2 * np.pi * b.frequencies_hz - roots**2) / roots**2
+        assert np.all(rel < [1e-5, 5e-4, 2e-3]), rel   # Ritz: from above, slower for higher modes
+
+
+def test_two_link_arm_energy_balance_closes_with_the_joint_torque():
+    from pathlib import Path
+    from symflex.scene import load_scene
+    prep = prepare(load_scene(Path(__file__).resolve().parent.parent / "examples" / "two_link_arm.yaml"))
+    res = simulate_scene(prep, build(prep))
+    t, e, th1 = res.t, res.output("energy"), res.output("theta1")
+    i05, i1 = np.argmin(abs(t - 0.5)), np.argmin(abs(t - 1.0))
+    work = 0.2 * (th1[i05] - th1[0]) - 0.2 * (th1[i1] - th1[i05])   # piecewise-constant torque: exact
+    assert e[i1] == pytest.approx(work, rel=1e-6)
+    after = e[t >= 1.0]
+    assert np.ptp(after) < 1e-6 * after.max()              # no torque after 1 s: conserved
+    assert np.ptp(res.output("theta2")) > 0.05             # the elbow swings, driven through the links

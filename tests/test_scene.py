@@ -265,7 +265,7 @@ def test_unreadable_scene(tmp_path):
 def test_examples_parse(path):
     scene = load_scene(path)
     assert scene.name == path.stem
-    assert len(scene.bodies) == 1 and scene.body.source_type in ("beam", "lumped", "fe")
+    assert len(scene.bodies) >= 1 and all(b.source_type in ("beam", "lumped", "fe", "rigid") for b in scene.bodies)
     assert scene.outputs
 
 
@@ -279,7 +279,7 @@ def test_beam_defaults(tmp_path):
     b = sc.body
     assert (b.name, b.source_type, b.frame, b.damping_ratio) == ("body", "beam", "attached", 0.0)
     assert b.source == dict(length=1.0, E=7.0e10, rho=2700.0, A=1.0e-4, Iy=1.0e-9, Iz=1.0e-9, ends="free-free",
-                            planes=("y",), n_modes=4, axial_modes=0, geometric_stiffening=False, points={})
+                            planes=("y",), n_modes=4, axial_modes=0, geometric_stiffening=False, tip_mass=0.0, tip_inertia=0.0, points={})
     assert sc.parameters == {} and sc.planar is False
     assert sc.motion.kind == "free"
     ini = sc.initial
@@ -413,6 +413,6 @@ def test_docs_mention_every_key():
                "initial quaternion orientation velocity angular_velocity mode_rates gravity loads type point value "
                "outputs component mode simulation t_end n_output integrator rtol atol rk_steps max_num_steps "
                "build optimization jacobian parameters bodies name joint parent at drive q0 u0 initial_modes "
-               "initial_mode_rates geometric_stiffening analysis sweep frequencies frequency_scale com inertia".split())
+               "initial_mode_rates geometric_stiffening tip_mass tip_inertia analysis sweep frequencies frequency_scale com inertia".split())
     for w in words:
         assert f"`{w}" in doc, w

@@ -203,8 +203,33 @@ def _foreshortening(cat, ends, xi, L, n_gauss=24):
     return psi2
 
 
+def _tip_loaded(basis: ModalBody, n_keep: int, n_planes: int, tip_mass: float, tip_inertia: float,
+                m: float) -> ModalBody:
+    """The lowest modes of the beam carrying a tip mass and inertia, as Ritz combinations of ``basis``."""
+    from scipy.linalg import eigh
+    tip = basis.points["tip"]
+    nb = basis.n_modes
+    Mb = np.einsum("pq,ipa,jqa->ij", basis.mass_form, basis.modes, basis.modes)
+    Mr = Mb + tip_mass * tip.modes @ tip.modes.T + tip_inertia * tip.rotations @ tip.rotations.T
+    w2, T = eigh(basis.stiffness, Mr)
+    T = T[:, : n_keep * n_planes]
+    T = T / np.sqrt(np.einsum("ia,ij,ja->a", T, Mb, T) / m)       # beam's own modal mass = m again
+    sgn = np.sign(np.einsum("ia,ic->ac", T, tip.modes).sum(axis=1))
+    T = T * np.where(sgn == 0, 1.0, sgn)
+    modes = np.einsum("ia,ipc->apc", T, basis.modes)
+    pts = {k: MaterialPoint(p.position, T.T @ p.modes, T.T @ p.rotations) for k, p in basis.points.items()}
+    second = None if basis.second_order is None else np.einsum("ia,jb,ijpc->abpc", T, T, basis.second_order)
+    f = np.sqrt(np.clip(w2[: T.shape[1]], 0, None)) / (2 * np.pi)
+    body = basis.with_(modes=modes, stiffness=0.5 * (T.T @ basis.stiffness @ T + (T.T @ basis.stiffness @ T).T),
+                       points=pts, frequencies_hz=f, second_order=second,
+                       source=basis.source + f"; modes with tip mass {tip_mass:g} kg, tip inertia {tip_inertia:g} kg m^2")
+    body.check()
+    return body
+
+
 def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=("y",),
-              n_modes=4, axial_modes=0, points=None, n_quad=None, geometric_stiffening=False) -> ModalBody:
+              n_modes=4, axial_modes=0, points=None, n_quad=None, geometric_stiffening=False,
+              tip_mass=0.0, tip_inertia=0.0) -> ModalBody:
     """A uniform Euler-Bernoulli beam on the body x axis, with analytic modes.
 
     Parameters
@@ -231,6 +256,12 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
     n_quad : int, optional
         Total number of Gauss-Legendre nodes (segments of at most 16 points).
         The default resolves all modal integrals to about 1e-13.
+    tip_mass, tip_inertia : float
+        Mass (kg) and rotary inertia (kg m^2, about the bending axes) carried
+        at x = L while the modes are computed (the bodies beyond a joint, as
+        in assumed-mode models of manipulators). The body itself does not
+        carry them: they shape the modes only. The modes are then Ritz
+        combinations of ``max(4 n, n + 16)`` analytic modes per plane.
     geometric_stiffening : bool
         Also return the second-order shape functions of the axial
         foreshortening, psi2_ij(x) = -e_x int_0^x (v_i' v_j' + w_i' w_j') dxi
@@ -263,6 +294,18 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
     if len(set(planes)) != len(planes):
         raise ValueError(f"planes: entries must not repeat, got {planes!r}")
     n_modes = _check_count("n_modes", n_modes)
+    tip_mass = float(tip_mass)
+    tip_inertia = float(tip_inertia)
+    if tip_mass < 0 or tip_inertia < 0 or not (math.isfinite(tip_mass) and math.isfinite(tip_inertia)):
+        raise ValueError(f"tip_mass, tip_inertia: must be >= 0, got {tip_mass}, {tip_inertia}")
+    if (tip_mass or tip_inertia) and n_modes:
+        if axial_modes:
+            raise ValueError("tip_mass, tip_inertia: not available together with axial_modes")
+        basis = beam_body(name, length=length, E=E, rho=rho, A=A, Iy=Iy, Iz=Iz, ends=ends, planes=planes,
+                          n_modes=max(4 * n_modes, n_modes + 16), points=points, n_quad=n_quad,
+                          geometric_stiffening=geometric_stiffening)
+        return _tip_loaded(basis, n_modes, len(tuple(planes)) if not isinstance(planes, str) else 1,
+                           tip_mass, tip_inertia, rho * A * length)
     axial_modes = _check_count("axial_modes", axial_modes)
     planes = tuple(p for p in _PLANES if p in planes)
     if n_modes * len(planes) + axial_modes < 1:
