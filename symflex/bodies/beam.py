@@ -208,7 +208,6 @@ def _tip_loaded(basis: ModalBody, n_keep: int, n_planes: int, tip_mass: float, t
     """The lowest modes of the beam carrying a tip mass and inertia, as Ritz combinations of ``basis``."""
     from scipy.linalg import eigh
     tip = basis.points["tip"]
-    nb = basis.n_modes
     Mb = np.einsum("pq,ipa,jqa->ij", basis.mass_form, basis.modes, basis.modes)
     Mr = Mb + tip_mass * tip.modes @ tip.modes.T + tip_inertia * tip.rotations @ tip.rotations.T
     w2, T = eigh(basis.stiffness, Mr)
