@@ -24,7 +24,10 @@ class Lowering:
         if isinstance(e, sp.MatrixBase):
             return ca.vertcat(*[ca.horzcat(*[self(e[i, j]) for j in range(e.shape[1])])
                                 for i in range(e.shape[0])]) if e.shape[0] and e.shape[1] else ca.SX(*e.shape)
-        return self._lower(sp.sympify(e))
+        # only expressions built by symflex itself come here (never scene text): no parsing involved
+        if not isinstance(e, sp.Basic):
+            e = sp.Integer(e) if isinstance(e, int) else sp.Float(e)
+        return self._lower(e)
 
     def _lower(self, e):
         hit = self.memo.get(e)
