@@ -89,7 +89,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     # ---- coordinates: per body its joint coordinates, then its modal coordinates
     q_parts, u_parts, qdot_parts, x_q, x_u = [], [], [], [], []
     sig, sigd, sig_val = [], [], []          # prescribed joint coordinates: symbols and their values
-    pose = {"ground": (ca.SX.zeros(3), ca.SX.eye(3), None, None)}
+    pose = {"ground": (ca.SX.zeros(3), ca.SX.eye(3))}  # body -> (R, A)
     eta, etad, jq = {}, {}, {}
     for bm in bodies:
         b, j = bm.spec, bm.spec.joint
@@ -147,11 +147,11 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         if j.type == "free":
             R = ca.vertcat(*[q[x_q.index(f"{b.name}.R_{a}")] for a in "xyz"])
             quat = ca.vertcat(*[q[x_q.index(f"{b.name}.quat_{a}")] for a in "wxyz"])
-            pose[b.name] = (R, _quat_matrix(quat), None, None)
+            pose[b.name] = (R, _quat_matrix(quat))
             vel[b.name] = (ca.vertcat(*[u[x_u.index(f"{b.name}.v_{a}")] for a in "xyz"]),
                            ca.vertcat(*[u[x_u.index(f"{b.name}.omega_{a}")] for a in "xyz"]))
             continue
-        Rp, Ap, _, _ = pose[j.parent]
+        Rp, Ap = pose[j.parent]
         vp, omp = vel[j.parent]
         if j.parent == "ground":
             rho, DJ, rel_q, rel_qd = ca.DM(j.at), ca.SX.eye(3), [], []
@@ -177,7 +177,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         rq, rqd = (ca.vertcat(*rel_q), ca.vertcat(*rel_qd)) if rel_q else (ca.SX(0, 1), ca.SX(0, 1))
         rho_dot = ca.jacobian(rho, rq) @ rqd if rel_q else ca.SX.zeros(3)
         Arel_dot = ca.reshape(ca.jacobian(ca.vec(Arel), rq) @ rqd, 3, 3) if rel_q else ca.SX.zeros(3, 3)
-        pose[b.name] = (Rp + Ap @ rho, Ap @ Arel, None, None)
+        pose[b.name] = (Rp + Ap @ rho, Ap @ Arel)
         vel[b.name] = (Arel.T @ (vp + ca.cross(omp, rho) + rho_dot), Arel.T @ omp + _vee(Arel.T @ Arel_dot))
 
     # ---- body velocities, partial velocities and acceleration terms
@@ -193,7 +193,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     for bm in bodies:
         b, eqs = bm.spec, bm.equations
         n = eqs.structure.n_modes
-        R, A, _, _ = pose[b.name]
+        R, A = pose[b.name]
         v3, om3 = vel[b.name]
         kept = [0, 1, 5] if planar else [0, 1, 2, 3, 4, 5]
         w = ca.vertcat(ca.vertcat(v3, om3)[kept], etad[b.name])

@@ -439,30 +439,30 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
     return CasadiModel(name, layout, fns)
 
 
+def parameter_value(nm: str, entries: dict, body, scene: Scene, damping: np.ndarray | None) -> float:
+    """One entry of the parameter vector by name (invariant entry, scene parameter, gravity,
+    damping matrix entry, or a material point's position / mode displacement / rotation)."""
+    if nm in entries:
+        return float(entries[nm])
+    if nm.startswith("param."):
+        return float(scene.parameters[nm[6:]])
+    if nm in ("g_x", "g_y", "g_z"):
+        return float(scene.gravity["xyz".index(nm[2])])
+    if nm.startswith("C_"):
+        i, j = (int(s) - 1 for s in nm[2:].split("_"))
+        return float(damping[i, j])
+    pt, what = nm.split(".")
+    mp = body.points[pt]
+    a = "xyz".index(what[-1])
+    if what.startswith("r_"):
+        return float(mp.position[a])
+    i = int(what.lstrip("uth")[:-2]) - 1
+    return float((mp.modes if what.startswith("u") else mp.rotations)[i, a])
+
+
 def parameter_values(layout: Layout, entries: dict, body, scene: Scene, damping: np.ndarray | None) -> np.ndarray:
     """The numeric parameter vector in ``layout.p`` order."""
-    vals = []
-    for nm in layout.p:
-        if nm in entries:
-            vals.append(entries[nm])
-        elif nm.startswith("param."):
-            vals.append(scene.parameters[nm[6:]])
-        elif nm in ("g_x", "g_y", "g_z"):
-            vals.append(scene.gravity["xyz".index(nm[2])])
-        elif nm.startswith("C_"):
-            i, j = (int(s) - 1 for s in nm[2:].split("_"))
-            vals.append(float(damping[i, j]))
-        else:
-            pt, what = nm.split(".")
-            mp = body.points[pt]
-            a = "xyz".index(what[-1])
-            if what.startswith("r_"):
-                vals.append(float(mp.position[a]))
-            else:
-                i = int(what.lstrip("uth")[:-2]) - 1
-                arr = mp.modes if what.startswith("u") else mp.rotations
-                vals.append(float(arr[i, a]))
-    return np.array(vals, dtype=float)
+    return np.array([parameter_value(nm, entries, body, scene, damping) for nm in layout.p], dtype=float)
 
 
 def modal_damping(Me: np.ndarray, K: np.ndarray, ratio: float) -> np.ndarray:

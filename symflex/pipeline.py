@@ -45,18 +45,34 @@ class Prepared:
     """The numeric stage of a scene: everything but the symbolic work."""
 
     scene: Scene
-    body: ModalBody
-    invariants: Invariants
-    structure: Structure
-    entries: dict
-    damping: np.ndarray | None
+    parts: tuple            # one BodyPart per body, in scene order
     digest: str
     timings: dict = field(default_factory=dict)
-    parts: tuple = ()
 
     @property
     def model_name(self) -> str:
         return self.scene.name
+
+    # the first (for one-body scenes: the only) body
+    @property
+    def body(self) -> ModalBody:
+        return self.parts[0].body
+
+    @property
+    def invariants(self) -> Invariants:
+        return self.parts[0].invariants
+
+    @property
+    def structure(self) -> Structure:
+        return self.parts[0].structure
+
+    @property
+    def entries(self) -> dict:
+        return self.parts[0].entries
+
+    @property
+    def damping(self):
+        return self.parts[0].damping
 
 
 def cache_root() -> Path:
@@ -173,8 +189,7 @@ def prepare(scene: Scene) -> Prepared:
                                  "about its axis), so the 3-D mass matrix is singular; use planar: true, or give "
                                  "the body rotary inertia (a beam has it by default)")
     digest = content_digest(scene, [pt.structure for pt in parts])
-    return Prepared(scene, part.body, part.invariants, part.structure, part.entries, part.damping, digest,
-                    {"prepare_s": time.perf_counter() - tic}, parts)
+    return Prepared(scene, parts, digest, {"prepare_s": time.perf_counter() - tic})
 
 
 def _check_jointed(scene: Scene, parts) -> None:
@@ -200,32 +215,18 @@ def _check_jointed(scene: Scene, parts) -> None:
 
 
 def parameter_vector(prep: Prepared, layout) -> np.ndarray:
-    from .model import parameter_values
+    """The numeric parameter vector; in jointed scenes body entries are prefixed ``<body>.``."""
+    from .model import parameter_value, parameter_values
     if not prep.scene.jointed:
         return parameter_values(layout, prep.entries, prep.body, prep.scene, prep.damping)
-    vals = []
     by = {pt.spec.name: pt for pt in prep.parts}
+    vals = []
     for nm in layout.p:
         head, _, rest = nm.partition(".")
-        if head in by:
-            pt = by[head]
-            if rest in pt.entries:
-                vals.append(pt.entries[rest])
-            else:
-                vals.append(float(parameter_values(Layout1(rest), {}, pt.body, prep.scene, pt.damping)[0]))
-        elif nm.startswith("param."):
-            vals.append(prep.scene.parameters[nm[6:]])
-        else:
-            vals.append(prep.scene.gravity["xyz".index(nm[2])])
+        pt = by.get(head)
+        vals.append(parameter_value(rest, pt.entries, pt.body, prep.scene, pt.damping) if pt else
+                    parameter_value(nm, {}, None, prep.scene, None))
     return np.array(vals, dtype=float)
-
-
-class Layout1:
-    """A one-entry layout, to look up a single parameter by name."""
-
-    def __init__(self, name: str):
-        self.p = (name,)
-        self.n_modes = 0
 
 
 @dataclass(frozen=True)
