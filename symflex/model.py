@@ -165,6 +165,10 @@ def common_output(o, totals: dict, PN, HN, body, point):
     if kd in ("deflection", "position"):
         r, U, _ = point(o.point)
         return (U @ eta)[o.component] if kd == "deflection" else (R + A @ (r + U @ eta))[o.component]
+    if kd == "chord_deflection":
+        (r, U, _), (ra, Ua, _), (rb, Ub, _) = point(o.point), point(o.points[0]), point(o.points[1])
+        s = _chord_fraction(r, ra, rb)
+        return ((U - (1 - s) * Ua - s * Ub) @ eta)[o.component]
     if kd == "elongation":
         (ra, Ua, _), (rb, Ub, _) = point(o.points[0]), point(o.points[1])
         return ca.norm_2(rb + Ub @ eta - ra - Ua @ eta) - ca.norm_2(rb - ra)
@@ -173,6 +177,12 @@ def common_output(o, totals: dict, PN, HN, body, point):
             raise ValueError(f"outputs.{o.name}.mode: the body has {n} modes, got {o.mode}")
         return eta[o.mode - 1]
     return None
+
+
+def _chord_fraction(r, ra, rb):
+    """Where point r lies along the chord a-b (0 at a, 1 at b), as an expression of the point parameters."""
+    ab = rb - ra
+    return ca.dot(r - ra, ab) / ca.dot(ab, ab)
 
 
 def _rodrigues(k, th):
@@ -231,13 +241,18 @@ def symbolic_jacobian(mode: str, dae: ca.Function) -> bool:
     return mode == "symbolic"
 
 
-def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambda_names, jacobian="auto"):
+def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambda_names, jacobian="auto",
+                       stab=None):
     """The named functions of ``M wdot + B^T lambda = f`` (index-1 form), shared by all model builders.
 
     ``jacobian``: ``symbolic`` generates ``jac_<name>_dae`` and ``jac_<name>_ode`` (exact, fast to
     evaluate; their code grows much faster than the residual's), ``finite_difference`` leaves
     them out (the loaded functions then differentiate by finite differences), ``auto`` chooses by
     the size of the residual.
+
+    The constraint rows read ``B wdot + bias + stab = 0``; ``stab`` defaults to ``BAUMGARTE h`` (a
+    velocity-level condition h = 0, as Tisserand's); ``Bh`` (dh/detadot), if given, adds the
+    ``constraint`` function.
 
     Returns (functions, z names, (t, x, p, solution) as MX for output functions that need accelerations).
     """
@@ -246,9 +261,11 @@ def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambd
     wdot = ca.SX.sym("wdot", nw)
     lam = ca.SX.sym("lambda", nl)
     z = ca.vertcat(wdot, lam)
-    alg = ca.vertcat(M @ wdot + B.T @ lam - f, B @ wdot + bias + BAUMGARTE * h)
+    if stab is None:
+        stab = BAUMGARTE * h
+    alg = ca.vertcat(M @ wdot + B.T @ lam - f, B @ wdot + bias + stab)
     KKT = ca.blockcat([[M, B.T], [B, ca.SX(nl, nl)]])
-    rhs = ca.vertcat(f, -bias - BAUMGARTE * h)
+    rhs = ca.vertcat(f, -bias - stab)
     z_names = [f"d_{nm}" for nm in x_names[len(x_names) - nw:]] + list(lambda_names)
     u = ca.SX.sym("u", 0)
     empty = ca.SX(0, 1)
@@ -258,7 +275,7 @@ def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambd
         "force": ca.Function(f"{name}_force", [t, x, p], [f], ["t", "x", "p"], ["f"]),
         "dae": ca.Function(f"{name}_dae", [t, x, z, p, u], [ca.vertcat(qdot, wdot), alg, empty, empty], *dae_io),
     }
-    if nl:
+    if nl and Bh is not None:
         fns["constraint"] = ca.Function(f"{name}_constraint", [t, x, p], [h, Bh], ["t", "x", "p"], ["h", "B"])
     # The explicit forms solve M wdot = f numerically (sparse QR in the generated C), never symbolically:
     # a symbolic inverse grows like n^3 in code size.
@@ -446,6 +463,8 @@ def parameter_value(nm: str, entries: dict, body, scene: Scene, damping: np.ndar
         return float(entries[nm])
     if nm.startswith("param."):
         return float(scene.parameters[nm[6:]])
+    if nm == "loop_stabilization":
+        return float(scene.loop_stabilization)
     if nm in ("g_x", "g_y", "g_z"):
         return float(scene.gravity["xyz".index(nm[2])])
     if nm.startswith("C_"):

@@ -203,6 +203,15 @@ def _check_jointed(scene: Scene, parts) -> None:
             raise SceneError(f"bodies[{i}].joint.type: a free root joint needs a 3-D scene (planar: false)")
         if scene.planar and j.type == "revolute" and abs(j.axis[2]) != 1.0:
             raise SceneError(f"bodies[{i}].joint.axis: a planar scene turns about z, got {list(j.axis)}")
+        if scene.planar and j.type == "spherical":
+            raise SceneError(f"bodies[{i}].joint.type: a spherical joint needs a 3-D scene (planar: false)")
+        if scene.planar and j.type == "prismatic" and abs(j.axis[2]) > 0:
+            raise SceneError(f"bodies[{i}].joint.axis: a planar scene slides in the xy plane, got {list(j.axis)}")
+    for i, lp in enumerate(scene.loops):
+        for key, body, point in (("a", lp.body_a, lp.point_a), ("b", lp.body_b, lp.point_b)):
+            if body != "ground" and point not in by[body].body.points:
+                raise SceneError(f"loops[{i}].{key}.point: unknown point {point!r} of body {body}; it has "
+                                 f"{', '.join(sorted(by[body].body.points))}")
     for o in scene.outputs:
         for ptn in ([o.point] if o.point else []) + list(o.points):
             if ptn not in by[o.body].body.points:

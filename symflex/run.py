@@ -49,7 +49,12 @@ def simulate_scene(prep: Prepared, b: Build, options: Options | None = None, x0=
     model = load_model(b)
     p = parameter_vector(prep, model.layout)
     if x0 is None:
-        x0 = project_constraint(model, initial_x(prep.scene, model.layout), p)
+        x0 = initial_x(prep.scene, model.layout)
+        if model.layout.kind == "multibody":
+            from .assembly import fit_loops
+            x0 = fit_loops(model.function("loops") if prep.scene.loops else None, model.layout, prep.scene, x0, p)
+        else:
+            x0 = project_constraint(model, x0, p)
     grid = np.linspace(0.0, sim.t_end, sim.n_output)
     return integrate(model, x0, p, grid, options)
 

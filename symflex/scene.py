@@ -21,7 +21,8 @@ from .frames import FRAMES
 from .validate import Reader, SceneError, _show, check_number, check_seq
 
 SOURCES = ("beam", "lumped", "fe", "rigid")
-JOINTS = ("revolute", "prismatic", "fixed", "free")
+JOINTS = ("revolute", "prismatic", "spherical", "fixed", "free")
+LOOPS = ("revolute", "spherical")
 INTEGRATORS = ("idas", "cvodes", "adams", "rk")  # adams: CVODES with Adams-Moulton
 OUTPUT_KINDS = {
     # kind: (needs component, needs point, needs points, needs mode)
@@ -34,6 +35,7 @@ OUTPUT_KINDS = {
     "deflection": (True, True, False, False),
     "position": (True, True, False, False),
     "elongation": (False, False, True, False),
+    "chord_deflection": (True, True, True, False),
     "modal": (False, False, False, True),
     "reaction_force": (True, False, False, False),
     "reaction_torque": (True, False, False, False),
@@ -42,6 +44,7 @@ OUTPUT_KINDS = {
     "joint_coordinate": (False, False, False, False),
     "joint_rate": (False, False, False, False),
     "joint_reaction": (False, False, False, False),
+    "constraint_drift": (False, False, False, False),
 }
 JOINT_OUTPUTS = ("joint_coordinate", "joint_rate", "joint_reaction")
 COMPONENTS = {"x": 0, "y": 1, "z": 2}
@@ -69,6 +72,24 @@ class Joint:
     value: object = None
     q0: float = 0.0
     u0: float = 0.0
+    omega0: tuple = (0.0, 0.0, 0.0)  # spherical: initial relative angular velocity (child components)
+    hold: bool = False               # keep q0, u0 when the initial state is fitted to loop constraints
+
+
+@dataclass(frozen=True)
+class Loop:
+    """A loop-closure joint between material point ``point_a`` of ``body_a`` and ``point_b`` of ``body_b``
+    (``ground``: ``point_b`` is an inertial position). ``spherical``: the points coincide; ``revolute``:
+    they coincide and, in 3-D, the body-frame ``axis`` of each stays aligned."""
+
+    name: str
+    type: str
+    body_a: str
+    point_a: str
+    body_b: str
+    point_b: object        # point name, or 3-vector on the ground
+    axis_a: tuple = (0.0, 0.0, 1.0)
+    axis_b: tuple = (0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -167,6 +188,8 @@ class Scene:
     opt_level: str = "auto"
     analysis: Analysis = Analysis()
     jacobian: str = "auto"
+    loops: tuple = ()
+    loop_stabilization: float = 20.0     # 1/s: Baumgarte, phi'' + 2a phi' + a^2 phi = 0
     text: str = field(default="", repr=False)
 
     @property
@@ -295,7 +318,16 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
     gravity = tuple(r.vector("gravity", [0.0, 0.0, 0.0]))
     body_names = [b.name for b in bodies]
     loads = tuple(_load(x, names, body_names) for x in r.items("loads", []))
-    outputs = _outputs(r.sub("outputs", {}), motion, bodies)
+    loops = tuple(_loop(x, bodies, planar) for x in r.items("loops", []))
+    if loops and not bodies[0].joint:
+        raise SceneError("loops: loop-closure joints need a scene of jointed bodies (bodies[i].joint)")
+    seen = set()
+    for i, lp in enumerate(loops):
+        if lp.name in seen:
+            raise SceneError(f"loops[{i}].name: must be unique, got {lp.name!r} twice")
+        seen.add(lp.name)
+    stab = r.number("loop_stabilization", 20.0, min=0)
+    outputs = _outputs(r.sub("outputs", {}), motion, bodies, loops)
     simulation = _simulation(r.sub("simulation", {}))
     analysis = _analysis(r.sub("analysis", {}), params)
     bopt = r.sub("build", {})
@@ -316,7 +348,7 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
                     raise SceneError(f"loads[{i}].value[{j}]: a planar scene takes in-plane forces and z torques "
                                      f"only, so this component must be 0, got {_show(data['loads'][i]['value'][j])}")
     return Scene(name, directory, params, bodies, planar, motion, initial, gravity, loads, outputs, simulation,
-                 opt_level=opt, analysis=analysis, jacobian=jac, text=text)
+                 opt_level=opt, analysis=analysis, jacobian=jac, loops=loops, loop_stabilization=stab, text=text)
 
 
 def _check_tree(bodies) -> None:
@@ -337,8 +369,8 @@ def _check_tree(bodies) -> None:
                              f"({', '.join(seen) or 'none yet'}), got {j.parent!r}")
         if j.type == "free" and j.parent != "ground":
             raise SceneError(f"bodies[{i}].joint.type: a free joint must connect to the ground, got parent {j.parent!r}")
-        if j.parent == "ground" and i > 0:
-            raise SceneError(f"bodies[{i}].joint.parent: only the first body may hang on the ground, got ground")
+        if j.type == "free" and i > 0:
+            raise SceneError(f"bodies[{i}].joint.type: only the first body may have a free joint, got free")
         seen.append(b.name)
 
 
@@ -358,11 +390,14 @@ def _joint(r: Reader, names) -> Joint:
     if abs(nq - 1) > 1e-6:
         raise r.error("quaternion", f"must be a unit quaternion [w, x, y, z], got norm {nq:.6g}")
     drive = r.string("drive", "free", choices=("free", "force", "prescribed"))
-    if kind in ("fixed", "free") and drive != "free":
+    if kind in ("fixed", "free", "spherical") and drive != "free":
         raise r.error("drive", f"a {kind} joint has no coordinate to drive, got {drive}")
     value = r.expression("value", names) if drive != "free" else None
+    q0, u0 = (r.number("q0", 0.0), r.number("u0", 0.0)) if kind in ("revolute", "prismatic") else (0.0, 0.0)
+    omega0 = tuple(r.vector("omega0", [0.0, 0.0, 0.0])) if kind == "spherical" else (0.0, 0.0, 0.0)
+    hold = r.boolean("hold", False) if kind in ("revolute", "prismatic", "spherical") else False
     return Joint(kind, parent, at, tuple(a / na for a in axis), tuple(a / nq for a in q), drive, value,
-                 r.number("q0", 0.0), r.number("u0", 0.0))
+                 q0, u0, omega0, hold)
 
 
 def _body(r: Reader, directory: Path, names=()) -> BodySpec:
@@ -559,7 +594,29 @@ def _load(r: Reader, names, bodies) -> Load:
     return Load(kind, body, point, frame, tuple(_expr_item(r, "value", i, v, names) for i, v in enumerate(vals)))
 
 
-def _outputs(r: Reader, motion: Motion, bodies) -> tuple:
+def _loop(r: Reader, bodies, planar: bool) -> Loop:
+    names = [b.name for b in bodies]
+    name = r.string("name", identifier=True)
+    kind = r.string("type", choices=LOOPS)
+    ends = []
+    for key in ("a", "b"):
+        e = r.sub(key)
+        body = e.string("body", choices=tuple(names) + (("ground",) if key == "b" else ()))
+        point = tuple(e.vector("point")) if body == "ground" else e.string("point")
+        axis = e.vector("axis", [0.0, 0.0, 1.0])
+        na = math.sqrt(sum(a * a for a in axis))
+        if na == 0:
+            raise e.error("axis", f"must be a nonzero vector, got {axis}")
+        if planar and any(abs(a) > 0 for a in axis[:2]):
+            raise e.error("axis", f"a planar scene's joints turn about z, got {axis}")
+        e.finish()
+        ends.append((body, point, tuple(a / na for a in axis)))
+    if ends[0][0] == ends[1][0]:
+        raise r.error("b.body", f"must differ from a.body, got {ends[1][0]!r} for both")
+    return Loop(name, kind, ends[0][0], ends[0][1], ends[1][0], ends[1][1], ends[0][2], ends[1][2])
+
+
+def _outputs(r: Reader, motion: Motion, bodies, loops=()) -> tuple:
     out = []
     names = [b.name for b in bodies]
     for name in list(r.data):
@@ -570,7 +627,7 @@ def _outputs(r: Reader, motion: Motion, bodies) -> tuple:
         bname = o.string("body", names[0], choices=names)
         body = bodies[names.index(bname)]
         if kind in JOINT_OUTPUTS:
-            if body.joint is None or body.joint.type in ("fixed", "free"):
+            if body.joint is None or body.joint.type in ("fixed", "free", "spherical"):
                 raise o.error("kind", f"{kind} needs a body with a revolute or prismatic joint, got body {bname!r}")
             if kind == "joint_reaction" and body.joint.drive != "prescribed":
                 raise o.error("kind", f"joint_reaction needs a prescribed joint (drive: prescribed) on body {bname!r}")
@@ -584,6 +641,8 @@ def _outputs(r: Reader, motion: Motion, bodies) -> tuple:
         mode = o.number("mode", min=1, integer=True) if need_m else None
         if kind.startswith("reaction") and motion.kind != "prescribed":
             raise o.error("kind", f"{kind} needs a prescribed frame motion (motion.type: prescribed)")
+        if kind == "constraint_drift" and not loops:
+            raise o.error("kind", "constraint_drift needs loop-closure joints (loops:)")
         if kind == "constraint_residual" and body.frame != "tisserand":
             raise o.error("kind", "constraint_residual needs frame: tisserand")
         out.append(Output(name, kind, bname, comp, point, pts, mode))
