@@ -343,7 +343,8 @@ def test_joint_output_kinds_need_a_joint():
             parse_scene(BEAM + "outputs:\n  o: {kind: " + kind + "}\n")
 
 
-@pytest.mark.parametrize("kind", sorted(k for k in OUTPUT_KINDS if not k.startswith("joint_")))
+@pytest.mark.parametrize("kind", sorted(k for k in OUTPUT_KINDS
+                                     if not k.startswith("joint_") and k != "constraint_drift"))  # test_loops.py
 def test_output_kind_requirements(kind):
     """Each kind takes exactly the keys OUTPUT_KINDS says (as documented); any other key is an error."""
     need_c, need_p, need_pp, need_m = OUTPUT_KINDS[kind]
@@ -413,6 +414,7 @@ def test_docs_mention_every_key():
                "initial quaternion orientation velocity angular_velocity mode_rates gravity loads type point value "
                "outputs component mode simulation t_end n_output integrator rtol atol rk_steps max_num_steps "
                "build optimization jacobian parameters bodies name joint parent at drive q0 u0 initial_modes "
-               "initial_mode_rates geometric_stiffening tip_mass tip_inertia analysis sweep frequencies frequency_scale com inertia".split())
+               "initial_mode_rates geometric_stiffening tip_mass tip_inertia analysis sweep frequencies frequency_scale com inertia "
+               "loops loop_stabilization hold omega0 spherical revolute prismatic".split())
     for w in words:
         assert f"`{w}" in doc, w
