@@ -82,254 +82,381 @@ def parameter_layout(scene, bodies: list[BodyModel]) -> tuple:
     return tuple(names)
 
 
-def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
-    """CasADi functions of a scene of bodies joined by joints."""
-    planar = scene.planar
-    p_names = parameter_layout(scene, bodies)
-    t = ca.SX.sym("t")
-    p = ca.SX.sym("p", len(p_names))
-    P = {nm: p[i] for i, nm in enumerate(p_names)}
-    pvals = {k: P[f"param.{k}"] for k in scene.parameters}
-    pvals["t"] = t
-    g = ca.vertcat(P["g_x"], P["g_y"], P["g_z"]) if any(scene.gravity) else ca.SX.zeros(3)
+EXPAND_LIMIT = 20000  # dense flops of the assembly (sum over bodies of rows * n_u^2) up to which it is inlined to SX
 
-    # ---- coordinates: per body its joint coordinates, then its modal coordinates
-    q_parts, u_parts, qdot_parts, x_q, x_u = [], [], [], [], []
-    sig, sigd, sig_val = [], [], []          # prescribed joint coordinates: symbols and their values
-    pose = {"ground": (ca.SX.zeros(3), ca.SX.eye(3))}  # body -> (R, A)
-    eta, etad, jq = {}, {}, {}
+
+def _coordinates(scene, bodies):
+    """State names and, per body, the index lists of its joint coordinates/speeds and modal ones."""
+    x_q, x_u, presc = [], [], []
+    idx = {}
     for bm in bodies:
         b, j = bm.spec, bm.spec.joint
         n = bm.equations.structure.n_modes
+        d = {}
         if j.type == "free":
-            R, quat = ca.SX.sym(f"{b.name}_R", 3), ca.SX.sym(f"{b.name}_quat", 4)
-            v, om = ca.SX.sym(f"{b.name}_v", 3), ca.SX.sym(f"{b.name}_omega", 3)
-            A = _quat_matrix(quat)
-            q_parts += [R, quat]
-            u_parts += [v, om]
-            qdot_parts += [A @ v, _quat_rate(quat, om)]
+            d["q"] = list(range(len(x_q), len(x_q) + 7))
+            d["u"] = list(range(len(x_u), len(x_u) + 6))
             x_q += [f"{b.name}.R_{a}" for a in "xyz"] + [f"{b.name}.quat_{a}" for a in "wxyz"]
             x_u += [f"{b.name}.v_{a}" for a in "xyz"] + [f"{b.name}.omega_{a}" for a in "xyz"]
-            jq[b.name] = None
         elif j.type in ("revolute", "prismatic"):
             if j.drive == "prescribed":
-                s, sd = ca.SX.sym(f"{b.name}_s"), ca.SX.sym(f"{b.name}_sdot")
-                val = ex.to_casadi(j.value, pvals)
-                sig.append(s)
-                sigd.append(sd)
-                sig_val.append(val)
-                jq[b.name] = (s, sd)
+                d["s"] = [len(presc)]
+                presc.append(bm)
             else:
-                s, sd = ca.SX.sym(f"{b.name}_q"), ca.SX.sym(f"{b.name}_u")
-                q_parts.append(s)
-                u_parts.append(sd)
-                qdot_parts.append(sd)
+                d["q"], d["u"] = [len(x_q)], [len(x_u)]
                 x_q.append(f"{b.name}.q")
                 x_u.append(f"{b.name}.u")
-                jq[b.name] = (s, sd)
         elif j.type == "spherical":
-            quat, om = ca.SX.sym(f"{b.name}_quat_rel", 4), ca.SX.sym(f"{b.name}_omega_rel", 3)
-            q_parts.append(quat)
-            u_parts.append(om)
-            qdot_parts.append(_quat_rate(quat, om))
+            d["q"] = list(range(len(x_q), len(x_q) + 4))
+            d["u"] = list(range(len(x_u), len(x_u) + 3))
             x_q += [f"{b.name}.quat_rel_{a}" for a in "wxyz"]
             x_u += [f"{b.name}.omega_rel_{a}" for a in "xyz"]
-            jq[b.name] = (quat, om)
-        else:
-            jq[b.name] = None
-        e, ed = ca.SX.sym(f"{b.name}_eta", n), ca.SX.sym(f"{b.name}_etadot", n)
-        eta[b.name], etad[b.name] = e, ed
-        q_parts.append(e)
-        u_parts.append(ed)
-        qdot_parts.append(ed)
+        d["eta_q"] = list(range(len(x_q), len(x_q) + n))
+        d["eta_u"] = list(range(len(x_u), len(x_u) + n))
         x_q += [f"{b.name}.eta_{i+1}" for i in range(n)]
         x_u += [f"{b.name}.etadot_{i+1}" for i in range(n)]
+        idx[b.name] = d
+    return x_q, x_u, presc, idx
 
-    q = ca.vertcat(*q_parts)
-    u = ca.vertcat(*u_parts)
-    qdot = ca.vertcat(*qdot_parts)
-    s_sym, sd_sym = ca.vertcat(*sig) if sig else ca.SX(0, 1), ca.vertcat(*sigd) if sigd else ca.SX(0, 1)
-    sdd_sym = ca.SX.sym("sddot", s_sym.numel())
 
-    # ---- recursive kinematics: pose (R, A) and body-frame velocities (v, omega) from the parent's.
-    # A child's frame is A_b = A_p A_rel with A_rel = D(theta_J) Q A0: D the small rotation of the
-    # parent's section at the joint, Q the joint's own rotation (revolute: Rot(axis, q); spherical: the
-    # relative quaternion; else I). Its origin is at rho = r_J + U eta_p (+ D axis q for a prismatic
-    # joint) in the parent frame. Exactly, with omega_D = vee(D^T dD/dt) and omega_Q = vee(Q^T dQ/dt):
-    #   v_b = A_rel^T (v_p + omega_p x rho + rho_dot),  omega_b = A_rel^T omega_p + A0^T (Q^T omega_D + omega_Q)
-    # Only the small rotation D(eta_p) is differentiated symbolically.
-    vel = {"ground": (ca.SX.zeros(3), ca.SX.zeros(3))}
+def _kin_step(key, j, n_p: int):
+    """SX function of one joint's kinematic step, from the parent's pose and body-frame velocities
+    w_p = (v_p, omega_p) and their bias derivative g_p (the part of dw_p/dt not due to udot) to the
+    child's, with the partial derivatives the recursive Jacobian needs::
+
+        (R_p, A_p, w_p, g_p, eta_p, etadot_p, s, sdot, point) -> (R, A, w, g, X = dw/dw_p, L = dw/d(etadot_p, sdot))
+
+    A_rel = D(Th eta_p) Q(s) A0, rho = r + U eta_p (+ D axis s, prismatic);
+    v = A_rel^T (v_p + omega_p x rho + rho_dot), omega = A_rel^T omega_p + A0^T (Q^T omega_D + omega_Q).
+    """
+    ns, nsd = {"revolute": (1, 1), "prismatic": (1, 1), "spherical": (4, 3)}.get(j.type, (0, 0))
+    Rp, Ap = ca.SX.sym("R_p", 3), ca.SX.sym("A_p", 3, 3)
+    wp, gp = ca.SX.sym("w_p", 6), ca.SX.sym("g_p", 6)
+    ep, edp = ca.SX.sym("eta_p", n_p), ca.SX.sym("etadot_p", n_p)
+    s, sd = ca.SX.sym("s", ns), ca.SX.sym("sdot", nsd)
+    pt = ca.SX.sym("point", 3 + 6 * n_p)
+    r = pt[:3]
+    U = ca.reshape(pt[3:3 + 3 * n_p], 3, n_p)
+    Th = ca.reshape(pt[3 + 3 * n_p:], 3, n_p)
+    rho = r + U @ ep
+    if n_p:
+        D = _rodrigues_vec(Th @ ep)
+        omD = _vee(D.T @ ca.reshape(ca.jacobian(ca.vec(D), ep) @ edp, 3, 3))
+    else:
+        D, omD = ca.SX.eye(3), ca.SX.zeros(3)
+    A0 = _quat_matrix(ca.DM(j.quaternion))
+    k = ca.DM(j.axis)
+    Q, omQ, sdot_q = ca.SX.eye(3), ca.SX.zeros(3), sd
+    if j.type == "revolute":
+        Q, omQ = _rodrigues(k, s[0]), k * sd[0]
+    elif j.type == "spherical":
+        Q, omQ, sdot_q = _quat_matrix(s), sd, _quat_rate(s, sd)
+    elif j.type == "prismatic":
+        rho = rho + D @ (k * s[0])
+    Arel = D @ Q @ A0
+    ql, qld = ca.vertcat(ep, s), ca.vertcat(edp, sdot_q)
+    rho_dot = ca.jacobian(rho, ql) @ qld
+    vp, omp = wp[:3], wp[3:]
+    w = ca.vertcat(Arel.T @ (vp + ca.cross(omp, rho) + rho_dot), Arel.T @ omp + A0.T @ (Q.T @ omD + omQ))
+    X = ca.jacobian(w, wp)
+    g = X @ gp + ca.jacobian(w, ql) @ qld
+    L = ca.jacobian(w, ca.vertcat(edp, sd))
+    return ca.Function(f"kin_{key}", [Rp, Ap, wp, gp, ep, edp, s, sd, pt], [Rp + Ap @ rho, Ap @ Arel, w, g, X, L],
+                       ["R_p", "A_p", "w_p", "g_p", "eta_p", "etadot_p", "s", "sdot", "point"],
+                       ["R", "A", "w", "g", "X", "L"])
+
+
+def _body_locals(bm) -> list:
+    """The names of a body's own parameter entries (invariants, damping), without its prefix."""
+    n = bm.equations.structure.n_modes
+    names = [nm for nm, _ in bm.equations.params]
+    if bm.spec.damping_ratio > 0:
+        names += [f"C_{i+1}_{j+1}" for i in range(n) for j in range(n)]
+    return names
+
+
+def _body_function(key, bm, scene, p_names):
+    """SX function of one body's equations in its frame, from its pose, velocities and modal state:
+    (t, w, eta, etadot, R, A, pb, p) -> (M_b, f_b, T, U, energy, linear and angular momentum (inertial)).
+
+    ``pb`` holds the body's own entries (``_body_locals``), so bodies of one structure share the
+    function; ``p`` (the whole vector) serves scene parameters, gravity and load points."""
+    b, eqs = bm.spec, bm.equations
+    n = eqs.structure.n_modes
+    planar = scene.planar
+    pre = f"{b.name}."
+    local = _body_locals(bm)
+    t, p, pb = ca.SX.sym("t"), ca.SX.sym("p", len(p_names)), ca.SX.sym("pb", len(local))
+    P = {nm: p[i] for i, nm in enumerate(p_names)}
+    P.update({pre + nm: pb[i] for i, nm in enumerate(local)})
+    pvals = {k: P[f"param.{k}"] for k in scene.parameters}
+    pvals["t"] = t
+    g = ca.vertcat(P["g_x"], P["g_y"], P["g_z"]) if any(scene.gravity) else ca.SX.zeros(3)
+    w, e, ed = ca.SX.sym("w", 6), ca.SX.sym("eta", n), ca.SX.sym("etadot", n)
+    R, A = ca.SX.sym("R", 3), ca.SX.sym("A", 3, 3)
+    env = {s_: P[pre + nm] for nm, s_ in eqs.params}
+    for s_, val in zip(list(eqs.v) + list(eqs.omega), ca.vertsplit(w)):
+        env[s_] = val
+    for s_, val in zip(eqs.eta, ca.vertsplit(e)):
+        env[s_] = val
+    for s_, val in zip(eqs.etadot, ca.vertsplit(ed)):
+        env[s_] = val
+    low = Lowering(env)
+    body_loads(low, eqs, A, g if any(scene.gravity) else None, [ld for ld in scene.loads if ld.body == b.name],
+               lambda pt: point_params(P, pre, pt, n), e, pvals, planar)
+    Mb, fb = low(eqs.mass_matrix), low(eqs.forcing)
+    if b.damping_ratio > 0:
+        C = ca.reshape(ca.vertcat(*[P[f"{pre}C_{i+1}_{j+1}"] for i in range(n) for j in range(n)]), n, n).T
+        nr = Mb.shape[0] - n
+        fb[nr:] = fb[nr:] - C @ ed
+    Tb, Ub = low(eqs.kinetic_energy), low(eqs.strain_energy)
+    energy = Tb + Ub - low(eqs.invariants.m) * ca.dot(g, R) - ca.dot(g, A @ low(eqs.first_moment))
+    Pb, Hb = A @ low(eqs.linear_momentum), A @ low(eqs.angular_momentum)
+    return ca.Function(f"body_{key}", [t, w, e, ed, R, A, pb, p], [Mb, fb, Tb, Ub, energy, Pb, Hb + ca.cross(R, Pb)],
+                       ["t", "w", "eta", "etadot", "R", "A", "pb", "p"], ["M", "f", "T", "U", "energy", "P", "H"])
+
+
+def _loop_function(key, lp, n_a: int, n_b: int, planar: bool):
+    """SX function of one loop joint: (R, A, w, g, eta, etadot, point) of each end -> (phi, phidot,
+    G_a = dphidot/d(w_a, etadot_a), G_b, bias = d(phidot)/dt at udot = 0)."""
+    ins, ends, rates, wvars, wrates = [], [], [], [], []
+    for tag, n, axis in (("a", n_a, lp.axis_a), ("b", n_b, lp.axis_b)):
+        R, A = ca.SX.sym(f"R_{tag}", 3), ca.SX.sym(f"A_{tag}", 3, 3)
+        w, g = ca.SX.sym(f"w_{tag}", 6), ca.SX.sym(f"g_{tag}", 6)
+        e, ed = ca.SX.sym(f"eta_{tag}", n), ca.SX.sym(f"etadot_{tag}", n)
+        pt = ca.SX.sym(f"point_{tag}", 3 + 6 * n)
+        r, U, Th = pt[:3], ca.reshape(pt[3:3 + 3 * n], 3, n), ca.reshape(pt[3 + 3 * n:], 3, n)
+        D = _rodrigues_vec(Th @ e) if n else ca.SX.eye(3)
+        ends.append((R + A @ (r + U @ e), A @ D @ ca.DM(axis), A @ D))
+        ins += [R, A, w, g, e, ed, pt]
+        rates.append((ca.vertcat(R, ca.vec(A), e), ca.vertcat(A @ w[:3], ca.vec(A @ ca.skew(w[3:])), ed)))
+        wvars.append(ca.vertcat(w, ed))
+        wrates.append(ca.vertcat(g, ca.SX.zeros(n)))
+    (pa, za, _), (pb, _, Ab) = ends
+    gap = pa - pb
+    if planar:
+        phi = gap[:2]
+    elif lp.type == "spherical":
+        phi = gap
+    else:
+        kb = np.array(lp.axis_b)
+        e1 = np.cross(kb, [1.0, 0.0, 0.0] if abs(kb[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(kb, e1)
+        phi = ca.vertcat(gap, ca.dot(za, Ab @ ca.DM(e1)), ca.dot(za, Ab @ ca.DM(e2)))
+    phid = sum((ca.jacobian(phi, c) @ cd for c, cd in rates), ca.SX.zeros(phi.numel()))
+    G = [ca.jacobian(phid, wv) for wv in wvars]
+    bias = sum((ca.jacobian(phid, c) @ cd for c, cd in rates), ca.SX.zeros(phi.numel()))
+    bias += G[0] @ wrates[0] + G[1] @ wrates[1]
+    names = [f"{nm}_{tag}" for tag in "ab" for nm in ("R", "A", "w", "g", "eta", "etadot", "point")]
+    return ca.Function(f"loop_{key}", ins, [phi, phid, G[0], G[1], bias], names, ["phi", "phidot", "G_a", "G_b", "bias"])
+
+
+def _select(rows, cols, n_cols):
+    """A constant 0/1 matrix with a one at (i, cols[i])."""
+    S = ca.DM(len(rows), n_cols)
+    for i, c in zip(rows, cols):
+        S[i, c] = 1.0
+    return S
+
+
+def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
+    """CasADi functions of a scene of bodies joined by joints.
+
+    The system is composed in MX from small SX functions, one per joint (the kinematic step), per
+    body (its equations) and per loop joint: the recursive Jacobians J_b = X_b J_p + L_b S_b, the
+    sums M = sum J_b^T M_b J_b and f = sum J_b^T (f_b - M_b (gamma_b + J_s,b sddot)) are dense
+    matrix operations in the graph, so the code grows with the number of bodies, not with the
+    product of the chain's expressions. Small systems are then inlined to one SX expression
+    graph (fast to evaluate, with exact Jacobians); large ones stay composed (finite-difference
+    Jacobians).
+    """
+    planar = scene.planar
+    p_names = parameter_layout(scene, bodies)
+    pidx = {nm: i for i, nm in enumerate(p_names)}
+    x_q, x_u, presc, cidx = _coordinates(scene, bodies)
+    nq, nu, ns = len(x_q), len(x_u), len(presc)
+    ncol = nu + ns
+    t, x, p = ca.MX.sym("t"), ca.MX.sym("x", nq + nu), ca.MX.sym("p", len(p_names))
+    nl = sum(_loop_rows(lp, planar) for lp in scene.loops)
+    acc_all = ca.MX.sym("acc", nu + nl)      # (udot, lambda): outputs that need them get them from the solve
+    acc, lam = acc_all[:nu], acc_all[nu:]
+    q, u = x[:nq], x[nq:]
+
+    # prescribed joint coordinates s(t), their rates and accelerations
+    ts, ps = ca.SX.sym("t"), ca.SX.sym("p", len(p_names))
+    pv = {k: ps[pidx[f"param.{k}"]] for k in scene.parameters}
+    pv["t"] = ts
+    sv = ca.vertcat(*[ex.to_casadi(bm.spec.joint.value, pv) for bm in presc]) if ns else ca.SX(0, 1)
+    svd = ca.jacobian(sv, ts)
+    presc_fn = ca.Function("presc", [ts, ps], [ca.densify(sv), ca.densify(svd), ca.densify(ca.jacobian(svd, ts))])
+    s_all, sd_all, sdd_all = presc_fn(t, p)
+
+    def pslice(names):
+        return p[[pidx[nm] for nm in names]] if names else ca.MX(0, 1)
+
+    def point_vec(body, pt, n):
+        return pslice([f"{body}.{pt}.r_{a}" for a in "xyz"] + [f"{body}.{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
+                      + [f"{body}.{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"])
+
+    nmodes = {bm.spec.name: bm.equations.structure.n_modes for bm in bodies}
+    state = {"ground": (ca.MX.zeros(3), ca.MX.eye(3), ca.MX.zeros(6), ca.MX.zeros(6), ca.MX(0, 1), ca.MX(0, 1),
+                        ca.MX(6, ncol), ca.MX(0, ncol))}
+    kin_cache, body_cache = {}, {}
+    M, f = ca.MX(nu, nu), ca.MX(nu, 1)
+    reac = ca.MX(ns, 1)
+    energy, Tsum, Usum, PN, HN = 0, 0, 0, ca.MX.zeros(3), ca.MX.zeros(3)
+    kept = [0, 1, 5] if planar else [0, 1, 2, 3, 4, 5]
     for bm in bodies:
         b, j = bm.spec, bm.spec.joint
+        d = cidx[b.name]
+        n = nmodes[b.name]
+        eta, etad = (q[d["eta_q"]], u[d["eta_u"]]) if n else (ca.MX(0, 1), ca.MX(0, 1))
         if j.type == "free":
-            R = ca.vertcat(*[q[x_q.index(f"{b.name}.R_{a}")] for a in "xyz"])
-            quat = ca.vertcat(*[q[x_q.index(f"{b.name}.quat_{a}")] for a in "wxyz"])
-            pose[b.name] = (R, _quat_matrix(quat))
-            vel[b.name] = (ca.vertcat(*[u[x_u.index(f"{b.name}.v_{a}")] for a in "xyz"]),
-                           ca.vertcat(*[u[x_u.index(f"{b.name}.omega_{a}")] for a in "xyz"]))
-            continue
-        Rp, Ap = pose[j.parent]
-        vp, omp = vel[j.parent]
-        if j.parent == "ground":
-            rho, DJ, omD, rel_q, rel_qd = ca.DM(j.at), ca.SX.eye(3), ca.SX.zeros(3), [], []
+            R, quat = q[d["q"][:3]], q[d["q"][3:]]
+            A = _quat_matrix(quat)
+            w = u[d["u"]]
+            g = ca.MX.zeros(6)
+            J6 = ca.MX(_select(range(6), d["u"], ncol))
         else:
-            pm = next(x for x in bodies if x.spec.name == j.parent)
-            npar = pm.equations.structure.n_modes
-            r, U, Th = point_params(P, f"{j.parent}.", j.at, npar)
-            ep = eta[j.parent]
-            rho = r + U @ ep
-            rel_q, rel_qd = [ep], [etad[j.parent]]
-            if npar:
-                DJ = _rodrigues_vec(Th @ ep)
-                omD = _vee(DJ.T @ ca.reshape(ca.jacobian(ca.vec(DJ), ep) @ etad[j.parent], 3, 3))
+            Rp, Ap, wp, gp, ep, edp, J6p, Jep = state[j.parent]
+            n_p = 0 if j.parent == "ground" else nmodes[j.parent]
+            key = (j.type, n_p, j.axis, j.quaternion)
+            if key not in kin_cache:
+                kin_cache[key] = _kin_step(len(kin_cache), j, n_p)
+            if "s" in d:
+                s, sd, scols = s_all[d["s"]], sd_all[d["s"]], [nu + c for c in d["s"]]
+            elif "q" in d:
+                s, sd, scols = q[d["q"]], u[d["u"]], d["u"]
             else:
-                DJ, omD = ca.SX.eye(3), ca.SX.zeros(3)
-        A0 = _quat_matrix(ca.DM(j.quaternion))
-        k = ca.DM(j.axis)
-        Q, omQ = ca.SX.eye(3), ca.SX.zeros(3)
-        if j.type == "revolute":
-            Q, omQ = _rodrigues(k, jq[b.name][0]), k * jq[b.name][1]
-        elif j.type == "spherical":
-            Q, omQ = _quat_matrix(jq[b.name][0]), jq[b.name][1]
-        elif j.type == "prismatic":
-            rel_q.append(jq[b.name][0])
-            rel_qd.append(jq[b.name][1])
-            rho = rho + DJ @ (k * jq[b.name][0])
-        Arel = DJ @ Q @ A0
-        rho_dot = ca.jacobian(rho, ca.vertcat(*rel_q)) @ ca.vertcat(*rel_qd) if rel_q else ca.SX.zeros(3)
-        pose[b.name] = (Rp + Ap @ rho, Ap @ Arel)
-        vel[b.name] = (Arel.T @ (vp + ca.cross(omp, rho) + rho_dot), Arel.T @ omp + A0.T @ (Q.T @ omD + omQ))
-
-    # ---- body velocities, partial velocities and acceleration terms
-    qe = ca.vertcat(q, s_sym)
-    qe_dot = ca.vertcat(qdot, sd_sym)
-    M = ca.SX.zeros(u.numel(), u.numel())
-    f = ca.SX.zeros(u.numel())
-    reac = ca.SX.zeros(s_sym.numel())
-    energy, Tsum, Usum = ca.SX(0), ca.SX(0), ca.SX(0)
-    PN, HN = ca.SX.zeros(3), ca.SX.zeros(3)
-    per_body = {}
-    acc_u = ca.SX.sym("acc", u.numel())
-    for bm in bodies:
-        b, eqs = bm.spec, bm.equations
-        n = eqs.structure.n_modes
-        R, A = pose[b.name]
-        v3, om3 = vel[b.name]
-        kept = [0, 1, 5] if planar else [0, 1, 2, 3, 4, 5]
-        w = ca.vertcat(ca.vertcat(v3, om3)[kept], etad[b.name])
-        J = ca.jacobian(w, u)
-        Js = ca.jacobian(w, sd_sym)
-        gamma = ca.jacobian(w, qe) @ qe_dot + Js @ sdd_sym
-        # the body's own equations, lowered with its parameters
-        pre = f"{b.name}."
-        env = {s_: P[pre + nm] for nm, s_ in eqs.params}
-        for s_, val in zip(list(eqs.v) + list(eqs.omega), ca.vertsplit(ca.vertcat(v3, om3))):
-            env[s_] = val
-        for s_, val in zip(eqs.eta, ca.vertsplit(eta[b.name])):
-            env[s_] = val
-        for s_, val in zip(eqs.etadot, ca.vertsplit(etad[b.name])):
-            env[s_] = val
-        low = Lowering(env)
-        c_eta = low(eqs.first_moment)
-        m_b = low(eqs.invariants.m)
-        body_loads(low, eqs, A, g if any(scene.gravity) else None, [ld for ld in scene.loads if ld.body == b.name],
-                   lambda pt, pre=pre, n=n: point_params(P, pre, pt, n), eta[b.name], pvals, planar)
-        Mb = low(eqs.mass_matrix)
-        fb = low(eqs.forcing)
-        if b.damping_ratio > 0:
-            C = ca.reshape(ca.vertcat(*[P[f"{pre}C_{i+1}_{j+1}"] for i in range(n) for j in range(n)]), n, n).T
-            nr = Mb.shape[0] - n
-            fb[nr:] = fb[nr:] - C @ etad[b.name]
-        M += J.T @ Mb @ J
-        f += J.T @ (fb - Mb @ gamma)
-        if s_sym.numel():
-            reac += Js.T @ (Mb @ (J @ acc_u + gamma) - fb)
-        Tb, Ub = low(eqs.kinetic_energy), low(eqs.strain_energy)
-        Tsum += Tb
-        Usum += Ub
-        energy += Tb + Ub - m_b * ca.dot(g, R) - ca.dot(g, A @ c_eta)
-        Pb, Hb = A @ low(eqs.linear_momentum), A @ low(eqs.angular_momentum)
-        PN += Pb
-        HN += Hb + ca.cross(R, Pb)
-        per_body[b.name] = (R, A, v3, om3, n)
+                s, sd, scols = ca.MX(0, 1), ca.MX(0, 1), []
+            ptv = ca.MX(ca.DM(j.at)) if j.parent == "ground" else point_vec(j.parent, j.at, n_p)
+            R, A, w, g, X, L = kin_cache[key](Rp, Ap, wp, gp, ep, edp, s, sd, ptv)
+            # columns of (etadot_p, sdot): the parent's modal speeds, then the joint speeds
+            Jl = ca.vertcat(Jep, ca.MX(_select(range(len(scols)), scols, ncol)))
+            J6 = X @ J6p + L @ Jl
+        Je = ca.MX(_select(range(n), d["eta_u"], ncol))
+        state[b.name] = (R, A, w, g, eta, etad, J6, Je)
+        bkey = (id(bm.equations), b.damping_ratio > 0, b.name if any(ld.body == b.name for ld in scene.loads) else "")
+        if bkey not in body_cache:
+            body_cache[bkey] = _body_function(len(body_cache), bm, scene, p_names)
+        pb = pslice([f"{b.name}.{nm}" for nm in _body_locals(bm)])
+        Mb, fb, Tb, Ub, Eb, Pb, Hb = body_cache[bkey](t, w, eta, etad, R, A, pb, p)
+        Jb = ca.vertcat(J6[kept, :], Je)
+        gb = ca.vertcat(g[kept], ca.MX.zeros(n))
+        Ju, Js = Jb[:, :nu], Jb[:, nu:]
+        rhs_b = fb - Mb @ (gb + (Js @ sdd_all if ns else 0))
+        M += Ju.T @ Mb @ Ju
+        f += Ju.T @ rhs_b
+        if ns:
+            reac += Js.T @ (Mb @ (Ju @ acc) - rhs_b)
+        energy, Tsum, Usum = energy + Eb, Tsum + Tb, Usum + Ub
+        PN, HN = PN + Pb, HN + Hb
 
     # joint drives: generalized forces on the joint coordinates
     for bm in bodies:
         j = bm.spec.joint
         if j.drive == "force":
-            f[x_u.index(f"{bm.spec.name}.u")] += ex.to_casadi(j.value, pvals)
+            k = cidx[bm.spec.name]["u"][0]
+            f[k] += ex.to_casadi(j.value, {**{kk: p[pidx[f"param.{kk}"]] for kk in scene.parameters}, "t": t})
 
-    # ---- loop-closure joints: phi(q, s) = 0 at acceleration level with Baumgarte stabilisation,
-    #   B wdot + bias + 2 a phidot + a^2 phi = 0,  B = d phidot / du
-    nl = 0
-    if scene.loops:
-        phi = ca.vertcat(*[_loop_residual(lp, pose, eta, bodies, P, planar) for lp in scene.loops])
-        nl = phi.numel()
-        phid = ca.jacobian(phi, qe) @ qe_dot
-        B = ca.jacobian(phid, u)
-        Bs = ca.jacobian(phid, sd_sym)
-        bias = ca.jacobian(phid, qe) @ qe_dot + Bs @ sdd_sym
-        alpha = P["loop_stabilization"]
+    # loop-closure joints: B udot + bias + 2 a phidot + a^2 phi = 0 with B = dphidot/du
+    if nl:
+        phis, phids, Bs_, biases = [], [], [], []
+        for i, lp in enumerate(scene.loops):
+            ends = []
+            for body, point in ((lp.body_a, lp.point_a), (lp.body_b, lp.point_b)):
+                if body == "ground":
+                    st = state["ground"]
+                    ends.append((st[:6] + (ca.MX(ca.DM(point)),), 0, ca.MX(6, ncol)))
+                else:
+                    R, A, w, g, eta, etad, J6, Je = state[body]
+                    nb = nmodes[body]
+                    ends.append(((R, A, w, g, eta, etad, point_vec(body, point, nb)), nb, ca.vertcat(J6, Je)))
+            fn = _loop_function(i, lp, ends[0][1], ends[1][1], planar)
+            ph, phd, Ga, Gb, bi = fn(*ends[0][0], *ends[1][0])
+            Bfull = Ga @ ends[0][2] + Gb @ ends[1][2]
+            phis.append(ph)
+            phids.append(phd)
+            Bs_.append(Bfull)
+            biases.append(bi)
+        phi, phid = ca.vertcat(*phis), ca.vertcat(*phids)
+        Bfull = ca.vertcat(*Bs_)
+        B, Bs = Bfull[:, :nu], Bfull[:, nu:]
+        bias = ca.vertcat(*biases) + (Bs @ sdd_all if ns else 0)
+        alpha = p[pidx["loop_stabilization"]]
         stab = 2 * alpha * phid + alpha * alpha * phi
-        lam_sym = ca.SX.sym("lam", nl)
-        if s_sym.numel():
-            reac += Bs.T @ lam_sym
+        if ns:
+            reac += Bs.T @ lam
     else:
-        phi = phid = ca.SX(0, 1)
-        B, bias, stab, lam_sym = ca.SX(0, u.numel()), ca.SX(0, 1), ca.SX(0, 1), ca.SX(0, 1)
+        phi = phid = bias = stab = ca.MX(0, 1)
+        B = ca.MX(0, nu)
 
-    # prescribed coordinates are functions of t
-    subs_from = [s_sym, sd_sym, sdd_sym]
-    if sig:
-        sv = ca.vertcat(*sig_val)
-        svd = ca.jacobian(sv, t)
-        subs_to = [ca.densify(sv), ca.densify(svd), ca.densify(ca.jacobian(svd, t))]
-    else:
-        subs_to = [ca.SX(0, 1)] * 3
+    # qdot from u
+    qdot = ca.MX.zeros(nq)
+    for bm in bodies:
+        j, d = bm.spec.joint, cidx[bm.spec.name]
+        if j.type == "free":
+            R, A = state[bm.spec.name][:2]
+            qdot[d["q"][:3]] = A @ u[d["u"][:3]]
+            qdot[d["q"][3:]] = _quat_rate(q[d["q"][3:]], u[d["u"][3:]])
+        elif j.type == "spherical":
+            qdot[d["q"]] = _quat_rate(q[d["q"]], u[d["u"]])
+        elif "q" in d:
+            qdot[d["q"]] = u[d["u"]]
+        if d["eta_q"]:
+            qdot[d["eta_q"]] = u[d["eta_u"]]
 
-    def tsub(e):
-        return ca.substitute([e], subs_from, subs_to)[0] if sig else e
+    # outputs
+    ys, y_names = [], []
+    totals = {"energy": energy, "kinetic_energy": Tsum, "strain_energy": Usum}
+    sig_names = [bm.spec.name for bm in presc]
+    for o in scene.outputs:
+        R, A, w, g, eta, etad, J6, Je = state[o.body]
+        n = nmodes[o.body]
+        y = common_output(o, totals, PN, HN, (R, A, w[3:], eta, n),
+                          lambda pt, body=o.body, n=n: _point_mx(point_vec(body, pt, n), n))
+        if y is not None:
+            pass
+        elif o.kind == "joint_coordinate":
+            d = cidx[o.body]
+            y = s_all[d["s"][0]] if "s" in d else q[d["q"][0]]
+        elif o.kind == "joint_rate":
+            d = cidx[o.body]
+            y = sd_all[d["s"][0]] if "s" in d else u[d["u"][0]]
+        elif o.kind == "joint_reaction":
+            y = reac[sig_names.index(o.body)]
+        elif o.kind == "constraint_drift":
+            y = ca.norm_2(phi)
+        else:
+            raise ValueError(f"outputs.{o.name}.kind: {o.kind} is not available for jointed bodies")
+        ys.append(y)
+        y_names.append(o.name)
+    yv = ca.vertcat(*ys) if ys else ca.MX(0, 1)
 
-    M, f, reac, energy, Tsum, Usum, PN, HN = (tsub(e) for e in (M, f, reac, energy, Tsum, Usum, PN, HN))
-    phi, phid, B, bias, stab = (tsub(e) for e in (phi, phid, B, bias, stab))
-    x = ca.vertcat(q, u)
+    # small systems: inline everything into SX (exact Jacobians, fastest evaluation)
+    flops = sum((len(kept) + nmodes[bm.spec.name]) * nu * nu for bm in bodies)
+    parts = [M, f, qdot, B, bias, stab, phi, phid, yv]
+    if scene.assembly == "inline" or scene.assembly == "auto" and flops <= EXPAND_LIMIT:
+        core = ca.Function("core", [t, x, p, acc_all], parts)
+        t, x, p = ca.SX.sym("t"), ca.SX.sym("x", nq + nu), ca.SX.sym("p", len(p_names))
+        acc_all = ca.SX.sym("acc", nu + nl)
+        M, f, qdot, B, bias, stab, phi, phid, yv = core(t, x, p, acc_all)
     x_names = x_q + x_u
-    nw = u.numel()
     lam_names = [f"{lp.name}.lambda_{i + 1}" for lp in scene.loops for i in range(_loop_rows(lp, planar))]
+    jac = scene.jacobian if isinstance(M, ca.SX) else "finite_difference"
     fns, z_names, mx = equation_functions(name, t, x, p, qdot, M, f, B, bias, phi, None, x_names, lam_names,
-                                          scene.jacobian, stab=stab)
+                                          jac, stab=stab)
     if nl:
         fns["loops"] = ca.Function(f"{name}_loops", [t, x, p], [phi, phid, B], ["t", "x", "p"],
                                    ["phi", "phidot", "B"])
-
-    ys, y_names = [], []
-    sig_names = [bm.spec.name for bm in bodies if bm.spec.joint.drive == "prescribed"
-                 and bm.spec.joint.type in ("revolute", "prismatic")]
-    totals = {"energy": energy, "kinetic_energy": Tsum, "strain_energy": Usum}
-    for o in scene.outputs:
-        R, A, v3, om3, n = per_body[o.body]
-        pre = f"{o.body}."
-        kd = o.kind
-        y = common_output(o, totals, PN, HN, (R, A, om3, eta[o.body], n),
-                          lambda pt, pre=pre, n=n: point_params(P, pre, pt, n))
-        if y is not None:
-            y = tsub(y)
-        elif kd == "joint_coordinate":
-            y = tsub(jq[o.body][0])
-        elif kd == "joint_rate":
-            y = tsub(jq[o.body][1])
-        elif kd == "joint_reaction":
-            y = reac[sig_names.index(o.body)]
-        elif kd == "constraint_drift":
-            y = ca.norm_2(phi)
-        else:
-            raise ValueError(f"outputs.{o.name}.kind: {kd} is not available for jointed bodies")
-        ys.append(y)
-        y_names.append(o.name)
-    fns["outputs"] = output_function(name, t, x, p, ca.vertcat(acc_u, lam_sym), ys, mx)
-    layout = Layout("multibody", tuple(x_names), tuple(z_names), tuple(p_names), tuple(y_names),
-                    q.numel(), nw, 0, nl)
+    fns["outputs"] = output_function(name, t, x, p, acc_all, [yv] if ys else [], mx)
+    layout = Layout("multibody", tuple(x_names), tuple(z_names), tuple(p_names), tuple(y_names), nq, nu, 0, nl)
     return CasadiModel(name, layout, fns)
+
+
+def _point_mx(v, n):
+    return v[:3], ca.reshape(v[3:3 + 3 * n], 3, n), ca.reshape(v[3 + 3 * n:], 3, n)
 
 
 def _loop_rows(lp, planar: bool) -> int:
@@ -338,33 +465,6 @@ def _loop_rows(lp, planar: bool) -> int:
     if planar:
         return 2
     return 5 if lp.type == "revolute" else 3
-
-
-def _loop_residual(lp, pose, eta, bodies, P, planar: bool):
-    """phi of one loop joint: the inertial gap between its two material points (and, for a revolute
-    joint in space, the components of axis a normal to axis b, each turned with its section)."""
-    ends = []
-    for body, point, axis in ((lp.body_a, lp.point_a, lp.axis_a), (lp.body_b, lp.point_b, lp.axis_b)):
-        if body == "ground":
-            ends.append((ca.DM(point), ca.DM(axis), ca.SX.eye(3)))
-            continue
-        n = next(bm for bm in bodies if bm.spec.name == body).equations.structure.n_modes
-        R, A = pose[body]
-        r, U, Th = point_params(P, f"{body}.", point, n)
-        D = _rodrigues_vec(Th @ eta[body]) if n else ca.SX.eye(3)
-        ends.append((R + A @ (r + U @ eta[body]), A @ D @ ca.DM(axis), A @ D))
-    (pa, za, _), (pb, zb, Ab) = ends
-    gap = pa - pb
-    if planar:
-        return gap[:2]
-    if lp.type == "spherical":
-        return gap
-    # two body-b directions normal to axis b, carried by b's section: their dot products with axis a vanish
-    kb = np.array(lp.axis_b)
-    e1 = np.cross(kb, [1.0, 0.0, 0.0] if abs(kb[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(kb, e1)
-    return ca.vertcat(gap, ca.dot(za, Ab @ ca.DM(e1)), ca.dot(za, Ab @ ca.DM(e2)))
 
 
 def _rodrigues_vec(th):

@@ -258,17 +258,18 @@ def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambd
     """
     nw = M.shape[0]
     nl = B.shape[0]
-    wdot = ca.SX.sym("wdot", nw)
-    lam = ca.SX.sym("lambda", nl)
+    X = type(M)            # SX, or MX for composed models (then the Jacobians are left to finite differences)
+    wdot = X.sym("wdot", nw)
+    lam = X.sym("lambda", nl)
     z = ca.vertcat(wdot, lam)
     if stab is None:
         stab = BAUMGARTE * h
     alg = ca.vertcat(M @ wdot + B.T @ lam - f, B @ wdot + bias + stab)
-    KKT = ca.blockcat([[M, B.T], [B, ca.SX(nl, nl)]])
+    KKT = ca.blockcat([[M, B.T], [B, X(nl, nl)]])
     rhs = ca.vertcat(f, -bias - stab)
     z_names = [f"d_{nm}" for nm in x_names[len(x_names) - nw:]] + list(lambda_names)
-    u = ca.SX.sym("u", 0)
-    empty = ca.SX(0, 1)
+    u = X.sym("u", 0)
+    empty = X(0, 1)
     dae_io = (["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
     fns = {
         "mass": ca.Function(f"{name}_mass", [t, x, p], [M], ["t", "x", "p"], ["M"]),
@@ -287,7 +288,7 @@ def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambd
     fns["ode"] = ca.Function(f"{name}_ode", [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)],
                              [ca.vertcat(qdm, solm[:nw]), mx_empty, mx_empty, mx_empty], *dae_io)
     fns["accel"] = ca.Function(f"{name}_accel", [tm, xm, pm], [solm], ["t", "x", "p"], ["z"])
-    if not symbolic_jacobian(jacobian, fns["dae"]):
+    if X is ca.MX or not symbolic_jacobian(jacobian, fns["dae"]):
         return fns, z_names, (tm, xm, pm, solm)
     fns["jac_dae"] = state_jacobian(fns["dae"])
     # d(ode)/dx without differentiating through the solve: with K z = r and alg = K z - r,

@@ -131,6 +131,7 @@ def content_digest(scene: Scene, structures, opt_level: str | None = None) -> st
         "gravity": bool(any(scene.gravity)), "damping": scene.body.damping_ratio > 0,
         "points": repr(points_needed(scene)) if scene.jointed else point_names(scene),
         "opt": opt_level or scene.opt_level, "name": scene.name, "jacobian": scene.jacobian,
+        "loops": repr(scene.loops), "assembly": scene.assembly,
     }
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 

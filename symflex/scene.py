@@ -188,6 +188,7 @@ class Scene:
     opt_level: str = "auto"
     analysis: Analysis = Analysis()
     jacobian: str = "auto"
+    assembly: str = "auto"               # jointed scenes: inline (one SX graph), composed (MX of SX functions)
     loops: tuple = ()
     loop_stabilization: float = 20.0     # 1/s: Baumgarte, phi'' + 2a phi' + a^2 phi = 0
     text: str = field(default="", repr=False)
@@ -333,6 +334,7 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
     bopt = r.sub("build", {})
     opt = bopt.string("optimization", "auto", choices=("auto", "-O0", "-O1", "-O2", "-O3"))
     jac = bopt.string("jacobian", "auto", choices=("auto", "symbolic", "finite_difference"))
+    assembly = bopt.string("assembly", "auto", choices=("auto", "inline", "composed"))
     r.finish()
     if planar:
         if abs(gravity[2]) > 0:
@@ -348,7 +350,7 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
                     raise SceneError(f"loads[{i}].value[{j}]: a planar scene takes in-plane forces and z torques "
                                      f"only, so this component must be 0, got {_show(data['loads'][i]['value'][j])}")
     return Scene(name, directory, params, bodies, planar, motion, initial, gravity, loads, outputs, simulation,
-                 opt_level=opt, analysis=analysis, jacobian=jac, loops=loops, loop_stabilization=stab, text=text)
+                 opt_level=opt, analysis=analysis, jacobian=jac, assembly=assembly, loops=loops, loop_stabilization=stab, text=text)
 
 
 def _check_tree(bodies) -> None:

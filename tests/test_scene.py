@@ -415,6 +415,6 @@ def test_docs_mention_every_key():
                "outputs component mode simulation t_end n_output integrator rtol atol rk_steps max_num_steps "
                "build optimization jacobian parameters bodies name joint parent at drive q0 u0 initial_modes "
                "initial_mode_rates geometric_stiffening tip_mass tip_inertia analysis sweep frequencies frequency_scale com inertia "
-               "loops loop_stabilization hold omega0 spherical revolute prismatic".split())
+               "loops loop_stabilization hold omega0 spherical revolute prismatic assembly inline composed".split())
     for w in words:
         assert f"`{w}" in doc, w
