@@ -82,7 +82,7 @@ def parameter_layout(scene, bodies: list[BodyModel]) -> tuple:
     return tuple(names)
 
 
-EXPAND_LIMIT = 20000  # dense flops of the assembly (sum over bodies of rows * n_u^2) up to which it is inlined to SX
+EXPAND_LIMIT = 1000  # dense flops of the assembly (sum over bodies of rows * n_u^2) up to which it is inlined to SX
 
 
 def _coordinates(scene, bodies):
