@@ -44,12 +44,13 @@ class SymbolicInvariants:
     K: sp.Matrix
     params: tuple  # (name, Symbol) pairs actually free
     S2: dict = None  # (i, j) -> 3-vector, symmetric; None without second-order shapes
+    J2g: dict = None  # (i, j) -> 3x3, the geometric part of J2 kept apart (Structure.j2_split); else None
 
 
 def symbolic_invariants(structure: Structure) -> SymbolicInvariants:
     n = structure.n_modes
     vals, params = {}, []
-    for name, group, idx in invariant_entries(n, structure.second_order):
+    for name, group, idx in invariant_entries(n, structure.second_order, structure.j2_split):
         forced = forced_value(structure, name, group, idx)
         if forced is None:
             s = sp.Symbol(name, real=True)
@@ -83,7 +84,9 @@ def symbolic_invariants(structure: Structure) -> SymbolicInvariants:
     if structure.second_order:
         S2 = {(i, j): sp.Matrix([vals[("S2", (min(i, j), max(i, j), a))] for a in range(3)])
               for i in range(n) for j in range(n)}
-    return SymbolicInvariants(vals[("m", ())], c0, S, symt("J0"), J1, J2, alpha, G, Me, K, tuple(params), S2)
+    J2g = {(i, j): symt("J2g", (min(i, j), max(i, j))) for i in range(n) for j in range(n)} \
+        if structure.j2_split else None
+    return SymbolicInvariants(vals[("m", ())], c0, S, symt("J0"), J1, J2, alpha, G, Me, K, tuple(params), S2, J2g)
 
 
 # ---------------------------------------------------------------------------
@@ -162,8 +165,10 @@ def derive(structure: Structure) -> BodyEquations:
         c += sum((inv.S2[(i, j)] * eta[i] * eta[j] for i in range(n) for j in range(n)), sp.zeros(3, 1))
         S_eff = inv.S + sp.Matrix.hstack(*[sum((2 * inv.S2[(i, j)] * eta[i] for i in range(n)), sp.zeros(3, 1))
                                            for j in range(n)])
-    J = inv.J0 + sum((inv.J1[i] * eta[i] for i in range(n)), sp.zeros(3, 3))
-    J += sum((inv.J2[(i, j)] * eta[i] * eta[j] for i in range(n) for j in range(n)), sp.zeros(3, 3))
+    J2 = inv.J2 if inv.J2g is None else {k: inv.J2[k] + inv.J2g[k] for k in inv.J2}
+    J1eta = sum((inv.J1[i] * eta[i] for i in range(n)), sp.zeros(3, 3))
+    J = inv.J0 + J1eta
+    J += sum((J2[(i, j)] * eta[i] * eta[j] for i in range(n) for j in range(n)), sp.zeros(3, 3))
     Gam = sp.Matrix.hstack(*[inv.alpha[:, k] + sum((inv.G[(mm, k)] * eta[mm] for mm in range(n)), sp.zeros(3, 1))
                              for k in range(n)]) if n else sp.zeros(3, 0)
 
@@ -181,9 +186,14 @@ def derive(structure: Structure) -> BodyEquations:
     F = sp.Matrix(sp.symbols("F_x F_y F_z", **r))
     tau = sp.Matrix(sp.symbols("tau_x tau_y tau_z", **r))
     Q = sp.Matrix(n, 1, [sp.Symbol(f"Q_{i+1}", **r) for i in range(n)])
-    ft = F - _cross(om, P)
-    fr = tau - _cross(om, H) - _cross(v, P)
-    dTdeta = sp.Matrix([sp.diff(T, e) for e in eta])
+    drop = structure.drop
+    if "gyroscopic" in drop:   # the transport terms of the rigid rows (docs/effects.md)
+        ft, fr = F, tau
+    else:
+        ft = F - _cross(om, P)
+        fr = tau - _cross(om, H) - _cross(v, P)
+    dTdeta = sp.Matrix([sp.diff(_energy_for_modal_rows(structure, inv, v, om, etad, eta, c, S_eff, J1eta, Gam, T),
+                                 e) for e in eta])
     fe = Q - inv.K * eta + dTdeta if n else sp.zeros(0, 1)
     f = sp.Matrix([ft[a] for a in kept_v] + [fr[a] for a in kept_w] + list(fe)) - eta_rate
     loads = tuple([F[a] for a in kept_v] + [tau[a] for a in kept_w] + list(Q))
@@ -196,10 +206,52 @@ def derive(structure: Structure) -> BodyEquations:
     else:
         h, Bh, bias = sp.zeros(0, 1), sp.zeros(0, n), sp.zeros(0, 1)
 
+    if structure.pruned:
+        M, f = prune_terms(M, f, structure.pruned)
     eqs = BodyEquations(structure, tuple(w_syms), tuple(eta), vfull, wfull, etad, loads, M, f, T, U, P, H,
                         h, Bh, bias, inv, c, S_eff)
     object.__setattr__(eqs, "counts", count_operations(eqs))
     return eqs
+
+
+def _energy_for_modal_rows(structure, inv, v, om, etad, eta, c, S_eff, J1eta, Gam, T):
+    """T, or, with ``gyroscopic`` or ``centrifugal_softening`` off, T without the pieces whose eta-derivatives
+    are those terms: v . (omega x c(eta)) (giving v . (omega x S_j)) and 1/2 omega . (sum J2_ij eta_i eta_j) omega
+    with the linear J2 (giving the softening omega . (sum_p J2_jp eta_p) omega)."""
+    drop = structure.drop
+    soft = "centrifugal_softening" in drop and "inertia_variation" not in drop
+    if "gyroscopic" not in drop and not soft:
+        return T
+    n = len(eta)
+    if soft:   # keep only the geometric part of J2 (if any) in dT/deta
+        Jq = inv.J2g if inv.J2g is not None else None
+    else:
+        Jq = inv.J2 if inv.J2g is None else {k: inv.J2[k] + inv.J2g[k] for k in inv.J2}
+    Jd = inv.J0 + J1eta
+    if Jq is not None:
+        Jd += sum((Jq[(i, j)] * eta[i] * eta[j] for i in range(n) for j in range(n)), sp.zeros(3, 3))
+    gyro = "gyroscopic" not in drop
+    Pd = inv.m * v + (_cross(om, c) if gyro else sp.zeros(3, 1)) + S_eff * etad
+    Hd = (_cross(c, v) if gyro else sp.zeros(3, 1)) + Jd * om + Gam * etad
+    p_eta = S_eff.T * v + Gam.T * om + inv.Me * etad
+    return (v.dot(Pd) + om.dot(Hd) + etad.dot(p_eta)) / 2
+
+
+def term_key(block: str, i: int, j: int | None, term) -> str:
+    """A stable name of one additive term of the equations (``f3:...`` or ``M1,4:...``)."""
+    where = f"f{i}" if j is None else f"M{min(i, j)},{max(i, j)}"
+    return f"{where}:{sp.sstr(term)}"
+
+
+def prune_terms(M: sp.Matrix, f: sp.Matrix, pruned) -> tuple:
+    """M and f without the additive terms named in ``pruned`` (see :func:`term_key`; M stays symmetric)."""
+    pruned = set(pruned)
+
+    def keep(e, i, j):
+        return sp.Add(*[a for a in sp.Add.make_args(e) if term_key("", i, j, a) not in pruned])
+    M = sp.Matrix(M.shape[0], M.shape[1], lambda i, j: keep(M[i, j], i, j))
+    f = sp.Matrix(f.shape[0], 1, lambda i, _: keep(f[i, 0], i, None))
+    return M, f
 
 
 def count_operations(eqs: BodyEquations) -> dict:

@@ -42,6 +42,8 @@ class Invariants:
         1/2 integral(psi2_ij dm), so that c(eta) = c0 + S eta + sum S2_ij eta_i eta_j;
         J2 then also holds the first-order inertia change of the second-order
         shapes (this is what carries geometric stiffening).
+    J2g : optional (n, n, 3, 3): set only when an effect set keeps the geometric-stiffening part of J2
+        apart (see :mod:`symflex.effects`); J2 then holds the linear part only.
     """
 
     mass: float
@@ -55,6 +57,7 @@ class Invariants:
     Me: np.ndarray
     K: np.ndarray
     S2: np.ndarray | None = None
+    J2g: np.ndarray | None = None
 
     @property
     def n_modes(self) -> int:

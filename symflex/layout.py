@@ -31,6 +31,8 @@ class Structure:
     zeros : names of invariant entries that are structurally zero for this body.
     constraint_axes : axes of the Tisserand condition (empty otherwise).
     second_order : the body carries second-order shapes (geometric stiffening).
+    drop : equation-level effects switched off (:data:`symflex.effects.EQUATION_EFFECTS`).
+    pruned : keys of single terms removed by magnitude (:mod:`symflex.prune`).
     """
 
     n_modes: int
@@ -39,17 +41,29 @@ class Structure:
     zeros: frozenset = frozenset()
     constraint_axes: tuple = ()
     second_order: bool = False
+    drop: frozenset = frozenset()
+    pruned: frozenset = frozenset()
+
+    @property
+    def j2_split(self) -> bool:
+        """J2 in two symbol sets (linear, geometric): softening off while inertia variation and stiffening stay."""
+        return self.second_order and "centrifugal_softening" in self.drop and "inertia_variation" not in self.drop
 
     def key(self) -> dict:
-        return {"n_modes": self.n_modes, "frame": self.frame, "planar": self.planar,
-                "zeros": sorted(self.zeros), "constraint_axes": list(self.constraint_axes),
-                "second_order": self.second_order}
+        k = {"n_modes": self.n_modes, "frame": self.frame, "planar": self.planar,
+             "zeros": sorted(self.zeros), "constraint_axes": list(self.constraint_axes),
+             "second_order": self.second_order}
+        if self.drop:          # the default (every effect) keeps the key, and so the hash, of before
+            k["drop"] = sorted(self.drop)
+        if self.pruned:
+            k["pruned"] = sorted(self.pruned)
+        return k
 
 
 # ---------------------------------------------------------------------------
 # invariant entries: names, numeric values, symbols
 # ---------------------------------------------------------------------------
-def invariant_entries(n: int, second_order: bool = False) -> list[tuple[str, str, tuple]]:
+def invariant_entries(n: int, second_order: bool = False, j2_split: bool = False) -> list[tuple[str, str, tuple]]:
     """All scalar invariant entries as (name, group, index) in a fixed order.
 
     Symmetric tensors list their upper triangle; G lists m < k; Me and K
@@ -68,6 +82,9 @@ def invariant_entries(n: int, second_order: bool = False) -> list[tuple[str, str
     out += [(f"K_{i+1}_{j+1}", "K", (i, j)) for i in range(n) for j in range(i, n)]
     if second_order:
         out += [(f"S2_{i+1}_{j+1}_{AX[a]}", "S2", (i, j, a)) for i in range(n) for j in range(i, n) for a in range(3)]
+    if j2_split:
+        out += [(f"J2g_{i+1}_{j+1}_{AX[a]}{AX[b]}", "J2g", (i, j, a, b))
+                for i in range(n) for j in range(i, n) for a, b in SYM_PAIRS]
     return out
 
 
@@ -77,7 +94,10 @@ def numeric_entries(inv: Invariants) -> dict[str, float]:
               "J2": inv.J2, "alpha": inv.alpha, "G": inv.G, "Me": inv.Me, "K": inv.K}
     if inv.second_order:
         arrays["S2"] = inv.S2
-    return {name: float(arrays[g][idx]) for name, g, idx in invariant_entries(inv.n_modes, inv.second_order)}
+    if inv.J2g is not None:
+        arrays["J2g"] = inv.J2g
+    return {name: float(arrays[g][idx])
+            for name, g, idx in invariant_entries(inv.n_modes, inv.second_order, inv.J2g is not None)}
 
 
 def zero_pattern(inv: Invariants, rtol: float = 1e-11) -> frozenset:
@@ -87,9 +107,9 @@ def zero_pattern(inv: Invariants, rtol: float = 1e-11) -> frozenset:
     psiref = np.sqrt(max(np.diag(inv.Me).max(initial=0.0), 1e-300) / m)
     ref = {"m": m, "c0": m * Lref, "S": m * psiref, "J0": m * Lref**2, "J1": m * Lref * psiref,
            "J2": m * psiref**2, "alpha": m * Lref * psiref, "G": m * psiref**2,
-           "S2": m * psiref**2, "Me": max(np.abs(inv.Me).max(initial=0.0), 1e-300), "K": max(np.abs(inv.K).max(initial=0.0), 1e-300)}
+           "S2": m * psiref**2, "J2g": m * psiref**2, "Me": max(np.abs(inv.Me).max(initial=0.0), 1e-300), "K": max(np.abs(inv.K).max(initial=0.0), 1e-300)}
     vals = numeric_entries(inv)
-    return frozenset(name for name, g, _ in invariant_entries(inv.n_modes, inv.second_order)
+    return frozenset(name for name, g, _ in invariant_entries(inv.n_modes, inv.second_order, inv.J2g is not None)
                      if abs(vals[name]) <= rtol * ref[g])
 
 
@@ -107,7 +127,14 @@ def _forced_value(structure: Structure, name: str, group: str, idx: tuple):
             return 0
         if group in ("alpha", "G") and idx[-1 if group == "G" else 0] != 2:
             return 0
-        if group in ("J0", "J1", "J2") and idx[-2:] in PLANAR_OUT:
+        if group in ("J0", "J1", "J2", "J2g") and idx[-2:] in PLANAR_OUT:
+            return 0
+    drop = structure.drop
+    if drop:
+        if group in ("S", "alpha") and "rigid_coupling" in drop or group == "G" and "coriolis_coupling" in drop:
+            return 0
+        # without inertia variation a second-order body's J2 holds the geometric-stiffening part only
+        if "inertia_variation" in drop and (group == "J1" or group == "J2" and not structure.second_order):
             return 0
     if name in structure.zeros:
         return 0
@@ -116,7 +143,7 @@ def _forced_value(structure: Structure, name: str, group: str, idx: tuple):
 
 def free_entries(structure: Structure) -> list[str]:
     """Names of the invariant entries that stay symbolic (the parameter layout)."""
-    return [name for name, g, idx in invariant_entries(structure.n_modes, structure.second_order)
+    return [name for name, g, idx in invariant_entries(structure.n_modes, structure.second_order, structure.j2_split)
             if _forced_value(structure, name, g, idx) is None]
 
 

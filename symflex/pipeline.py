@@ -21,7 +21,7 @@ import json
 import logging
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +48,7 @@ class Prepared:
     parts: tuple            # one BodyPart per body, in scene order
     digest: str
     timings: dict = field(default_factory=dict)
+    effects: object = None  # EffectReport of a one-body scene (symflex.effects); None for jointed scenes
 
     @property
     def model_name(self) -> str:
@@ -147,7 +148,21 @@ class BodyPart:
     damping: np.ndarray | None
 
 
-def _prepare_body(scene: Scene, index: int) -> BodyPart:
+def _basis(body: ModalBody, frame: str, axes, path: str):
+    try:
+        body_t, caxes = transform_body(body, frame, axes)
+        inv = compute_invariants(body_t)
+    except ValueError as e:
+        raise SceneError(f"{path}.frame: {frame}: {e}") from None
+    if frame == "tisserand" and not caxes:
+        raise SceneError(f"{path}.frame: tisserand needs a body with rotational inertia in its nodes")
+    return body_t, caxes, inv
+
+
+def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
+    """One body's numeric stage; with ``resolve_effects`` (one-body scenes) also the effect decisions,
+    applied to the body and its invariants. Returns (part, effect report or None)."""
+    from . import effects as fx
     spec = scene.bodies[index]
     path = f"bodies[{index}]"
     body = build_body(spec, path)
@@ -156,26 +171,48 @@ def _prepare_body(scene: Scene, index: int) -> BodyPart:
     axes = (2,) if scene.planar else (0, 1, 2)
     if scene.jointed and spec.frame == "tisserand":
         raise SceneError(f"{path}.frame: tisserand is not available for jointed bodies yet; use attached")
-    try:
-        body, caxes = transform_body(body, spec.frame, axes)
-        inv = compute_invariants(body)
-    except ValueError as e:
-        raise SceneError(f"{path}.frame: {spec.frame}: {e}") from None
-    if spec.frame == "tisserand" and not caxes:
-        raise SceneError(f"{path}.frame: tisserand needs a body with rotational inertia in its nodes")
+    body_t, caxes, inv = _basis(body, spec.frame, axes, path)
+    report, drop = None, frozenset()
+    if resolve_effects:
+        inv_lin = compute_invariants(body_t.with_(second_order=None)) if inv.second_order else inv
+        report = fx.resolve(scene, spec, body, inv, inv_lin, None)
+        if report.dropped_modes:
+            keep = [i for i in range(body.n_modes) if i not in report.dropped_modes]
+            body_t, caxes, inv = _basis(fx.select_modes(body, keep), spec.frame, axes, path)
+        if inv.second_order:
+            inv_lin = compute_invariants(body_t.with_(second_order=None))
+            if report.off("geometric_stiffening"):
+                body_t, inv = body_t.with_(second_order=None), inv_lin
+            elif report.off("inertia_variation"):       # J2 holds the geometric part only
+                inv = replace(inv, J2=inv.J2 - inv_lin.J2)
+            elif report.off("centrifugal_softening"):   # J2 linear, J2g geometric (Structure.j2_split)
+                inv = replace(inv, J2=inv_lin.J2, J2g=inv.J2 - inv_lin.J2)
+        drop = report.equation_drop
+        spec = scene.bodies[index]
     structure = Structure(inv.n_modes, spec.frame, scene.planar, zero_pattern(inv), tuple(caxes),
-                          inv.second_order)
+                          inv.second_order, drop=drop)
     damping = None
     if spec.damping_ratio > 0 and inv.n_modes:
         from .model import modal_damping
         damping = modal_damping(inv.Me, inv.K, spec.damping_ratio)
-    return BodyPart(spec, body, inv, structure, numeric_entries(inv), damping)
+    return BodyPart(spec, body_t, inv, structure, numeric_entries(inv), damping), report
 
 
 def prepare(scene: Scene) -> Prepared:
     """Build the bodies, change to each frame's basis, compute invariants and structures."""
     tic = time.perf_counter()
-    parts = tuple(_prepare_body(scene, i) for i in range(len(scene.bodies)))
+    report = None
+    if scene.jointed:
+        parts = tuple(_prepare_body(scene, i)[0] for i in range(len(scene.bodies)))
+    else:
+        from .effects import effective_scene
+        part, report = _prepare_body(scene, 0, resolve_effects=True)
+        n_source = part.invariants.n_modes + len(report.dropped_modes) - len(part.structure.constraint_axes)
+        eff = effective_scene(scene, report, n_source)
+        if eff is not scene:   # gravity, damping or modes dropped: the model is built from the effective scene
+            scene = eff
+            part = replace(part, spec=scene.body, damping=None if scene.body.damping_ratio == 0 else part.damping)
+        parts = (part,)
     part = parts[0]
     if scene.jointed:
         _check_jointed(scene, parts)
@@ -189,7 +226,7 @@ def prepare(scene: Scene) -> Prepared:
                                  "about its axis), so the 3-D mass matrix is singular; use planar: true, or give "
                                  "the body rotary inertia (a beam has it by default)")
     digest = content_digest(scene, [pt.structure for pt in parts])
-    return Prepared(scene, parts, digest, {"prepare_s": time.perf_counter() - tic})
+    return Prepared(scene, parts, digest, {"prepare_s": time.perf_counter() - tic}, report)
 
 
 def _check_jointed(scene: Scene, parts) -> None:

@@ -16,6 +16,7 @@ from typing import Any
 
 import yaml
 
+from .effects import EffectsSpec, parse_effects
 from .expr import FUNCTIONS, Num
 from .frames import FRAMES
 from .validate import Reader, SceneError, _show, check_number, check_seq
@@ -167,6 +168,7 @@ class Scene:
     opt_level: str = "auto"
     analysis: Analysis = Analysis()
     jacobian: str = "auto"
+    effects: EffectsSpec = EffectsSpec()
     text: str = field(default="", repr=False)
 
     @property
@@ -301,6 +303,7 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
     bopt = r.sub("build", {})
     opt = bopt.string("optimization", "auto", choices=("auto", "-O0", "-O1", "-O2", "-O3"))
     jac = bopt.string("jacobian", "auto", choices=("auto", "symbolic", "finite_difference"))
+    effects = _effects(r, bodies)
     r.finish()
     if planar:
         if abs(gravity[2]) > 0:
@@ -316,7 +319,16 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
                     raise SceneError(f"loads[{i}].value[{j}]: a planar scene takes in-plane forces and z torques "
                                      f"only, so this component must be 0, got {_show(data['loads'][i]['value'][j])}")
     return Scene(name, directory, params, bodies, planar, motion, initial, gravity, loads, outputs, simulation,
-                 opt_level=opt, analysis=analysis, jacobian=jac, text=text)
+                 opt_level=opt, analysis=analysis, jacobian=jac, effects=effects, text=text)
+
+
+def _effects(r: Reader, bodies) -> EffectsSpec:
+    """``effects`` (all, auto or a list of effect names) and ``effects_tolerance`` (docs/effects.md)."""
+    spec = parse_effects(r.raw("effects", "all"), r.number("effects_tolerance", None, min_exclusive=0, max=1))
+    if spec.mode != "all" and bodies[0].joint is not None:
+        raise SceneError(f"effects: jointed scenes support only all (effects per body are not implemented), "
+                         f"got {spec.mode if spec.mode == 'auto' else list(spec.names)}")
+    return spec
 
 
 def _check_tree(bodies) -> None:
