@@ -38,6 +38,10 @@ def cmd_run(args) -> int:
     say = _progress(args.quiet)
     say(f"scene {scene.name}: {scene.body.source_type} body, frame {scene.body.frame}")
     r = run_scene(scene, out, cache=args.cache, progress=say, plot=not args.no_plot)
+    if r.prepared.effects is not None and scene.effects.mode != "all":
+        print(f"effects ({scene.effects.mode}, tolerance {scene.effects.tolerance:g}):")
+        for line in r.prepared.effects.lines():
+            print(f"  {line}")
     st = r.result.stats
     say(f"done: {st.get('nsteps', '?')} steps, integration {st['wall_time_s'] * 1e3:.1f} ms, "
         f"total {r.summary['timings_s']['total_s']:.2f} s")

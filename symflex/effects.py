@@ -348,8 +348,9 @@ def resolve(scene, spec_body, body, inv, inv_linear, frequencies_rad) -> EffectR
 
     decisions = []
     for e in EFFECTS:
-        if e in ab:
-            decisions.append(absent(e, ab[e]))
+        if e in ab:   # auto drops an exact zero; all and lists report it as absent
+            decisions.append(Decision(e, "dropped", f"exactly zero: {ab[e]}") if es.mode == "auto"
+                             else absent(e, ab[e]))
         elif es.mode == "all":
             decisions.append(Decision(e, "kept", "effects: all"))
         elif es.mode == "list":
