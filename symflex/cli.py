@@ -7,6 +7,7 @@
     symflex equations SCENE [--frame F|all] [--out DIR]   LaTeX of the simplified equations
     symflex modes SCENE [--out DIR]              natural frequencies about a steady motion, Campbell sweep
     symflex bench SCENE --out DIR [--quick]      work-precision report, model axis, recommendation
+    symflex prune SCENE [--tol 1e-3] [--out DIR] drop the terms that stay small along the motion, re-run, compare
 """
 
 from __future__ import annotations
@@ -116,6 +117,19 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_prune(args) -> int:
+    from .prune import prune_scene, report_lines
+    from .scene import load_scene
+    scene = load_scene(args.scene)
+    out = Path(args.out) if args.out else Path("out") / scene.name
+    r = prune_scene(scene, args.tol, out, cache=args.cache, progress=_progress(args.quiet))
+    for line in report_lines(r):
+        print(line)
+    for f in r.get("files", {}).values():
+        print(f)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="symflex", description=__doc__.split("\n")[0])
     ap.add_argument("-v", "--verbose", action="store_true", help="log the library's steps")
@@ -156,6 +170,14 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--output", help="output to measure (default: the scene's first output)")
     be.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
     be.set_defaults(func=cmd_bench)
+    pr = sub.add_parser("prune", help="drop the terms below a tolerance along the motion, rebuild, compare")
+    pr.add_argument("scene")
+    pr.add_argument("--tol", type=float, default=1e-3,
+                    help="drop terms below this fraction of their row's largest term (default 1e-3)")
+    pr.add_argument("--out", help="output directory (default: out/<scene name>): prune.json, equations_pruned.tex")
+    pr.add_argument("--cache", help="build cache directory")
+    pr.add_argument("-q", "--quiet", action="store_true")
+    pr.set_defaults(func=cmd_prune)
     return ap
 
 

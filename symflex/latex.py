@@ -30,6 +30,8 @@ def latex_name(name: str) -> str:
         (r"^J0_(\w\w)$", lambda m: rf"J^{{0}}_{{{m[1]}}}"),
         (r"^J1_(\d+)_(\w\w)$", lambda m: rf"J^{{1,{m[1]}}}_{{{m[2]}}}"),
         (r"^J2_(\d+)_(\d+)_(\w\w)$", lambda m: rf"J^{{2,{m[1]}{m[2]}}}_{{{m[3]}}}"),
+        (r"^J2g_(\d+)_(\d+)_(\w\w)$", lambda m: rf"J^{{2g,{m[1]}{m[2]}}}_{{{m[3]}}}"),
+        (r"^S2_(\d+)_(\d+)_(\w)$", lambda m: rf"S^{{2}}_{{{m[1]}{m[2]},{m[3]}}}"),
         (r"^alpha_(\w)_(\d+)$", lambda m: rf"\alpha_{{{m[2]},{m[1]}}}"),
         (r"^G_(\d+)_(\d+)_(\w)$", lambda m: rf"G_{{{m[1]}{m[2]},{m[3]}}}"),
         (r"^Me_(\d+)_(\d+)$", lambda m: rf"M_{{{m[1]}{m[2]}}}"),

@@ -294,8 +294,14 @@ def output_function(name, t, x, p, acc, ys, mx):
     return ca.Function(f"{name}_outputs", [t, x, p], [yv], ["t", "x", "p"], ["y"])
 
 
-def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
-    """Assemble the CasADi functions of a one-body scene from its sympy equations."""
+def build_model(name: str, eqs: BodyEquations, scene: Scene, probe=None) -> CasadiModel:
+    """Assemble the CasADi functions of a one-body scene from its sympy equations.
+
+    ``probe(low, t, x, p, acc, wdot)``, if given, is called with the lowering (every symbol of the
+    equations bound), the inputs, the accelerations ``acc`` of the states' velocities and the full
+    ``wdot`` (prescribed frame accelerations first); the function it returns becomes ``functions["terms"]``
+    (:mod:`symflex.prune` measures single terms with it).
+    """
     st = eqs.structure
     n = st.n_modes
     kind = model_kind(scene)
@@ -400,6 +406,8 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene) -> CasadiModel:
                                                          [f"lambda_{a}" for a in st.constraint_axes],
                                                          scene.jacobian)
     acc = ca.SX.sym("acc", nw)   # wdot, an input of the output function where reactions need it
+    if probe is not None:
+        fns["terms"] = probe(low, t, x, p, acc, ca.vertcat(acc_r, acc) if kind == "prescribed" else acc)
 
     # outputs
     T = low(eqs.kinetic_energy)

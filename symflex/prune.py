@@ -1,0 +1,256 @@
+"""``symflex prune``: drop the terms of the equations that stay small along a scene's motion.
+
+The source paper's closing future work: simplify using the relative size of each term. Here:
+
+1. simulate the full model (the scene's effect set);
+2. evaluate every additive term of the equations ``M(eta) wdot = f`` along that motion: a term ``t`` of
+   ``f_i`` contributes ``t``, a term ``m`` of ``M_ij`` contributes ``m wdot_j`` to row i (and ``m wdot_i``
+   to row j; M stays symmetric, so a mass-matrix term goes only if it is small in both rows);
+3. drop each term whose largest contribution is below ``tol`` times the largest contribution of any term
+   in its row (applied loads and the diagonal of M, which keeps M regular, are never dropped);
+4. derive, generate and build the pruned equations (the pruned terms enter the structure hash), re-run,
+   and report what was dropped, the operations and the time per evaluation before and after, and the
+   error against the full model, on the scene and on a perturbed scene (other initial conditions).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .codegen import write_atomic
+from .pipeline import Prepared, build, content_digest, derive, prepare
+from .run import load_model, simulate_scene
+from .scene import Scene
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Term:
+    key: str          # symflex.equations.term_key
+    row: int          # row of the equations (index into the generalized velocities)
+    col: int | None   # mass-matrix column (None: a forcing term)
+    expr: object      # the sympy term
+    load: bool        # contains an applied load symbol, or a diagonal mass-matrix term: never dropped
+
+
+def equation_terms(eqs) -> list[Term]:
+    """Every additive term of the mass matrix (upper triangle) and of the forcing."""
+    import sympy as sp
+
+    from .equations import term_key
+    loads = set(eqs.loads)
+    out = []
+    M, f = eqs.mass_matrix, eqs.forcing
+    for i in range(M.shape[0]):
+        for j in range(i, M.shape[1]):
+            if M[i, j] != 0:
+                # the diagonal keeps M regular (a quasi-static mode has small inertia, but needs it)
+                out += [Term(term_key("M", i, j, a), i, j, a, i == j) for a in sp.Add.make_args(M[i, j])]
+    for i in range(f.shape[0]):
+        if f[i] != 0:
+            out += [Term(term_key("f", i, None, a), i, None, a, bool(a.free_symbols & loads))
+                    for a in sp.Add.make_args(f[i])]
+    return out
+
+
+def term_values(prep: Prepared, eqs, terms, result, model) -> tuple[np.ndarray, list]:
+    """Contributions of ``terms`` along ``result``: an array (entries, samples) and, per entry,
+    (term index, row). Mass-matrix terms off the diagonal give two entries (rows i and j)."""
+    import casadi as ca
+
+    from .model import build_model
+    from .pipeline import parameter_vector
+    entries = []
+    for k, tm in enumerate(terms):
+        entries.append((k, tm.row))
+        if tm.col is not None and tm.col != tm.row:
+            entries.append((k, tm.col))
+
+    def probe(low, t, x, p, acc, wdot):
+        vals = []
+        for k, row in entries:
+            tm = terms[k]
+            v = low(tm.expr)
+            if tm.col is not None:
+                v = v * wdot[tm.col if row == tm.row else tm.row]
+            vals.append(v)
+        return ca.Function("terms", [t, x, p, acc], [ca.vertcat(*vals)])
+
+    fn = build_model(prep.model_name, eqs, prep.scene, probe=probe).functions["terms"]
+    p = parameter_vector(prep, model.layout)
+    N = len(result.t)
+    nw = model.layout.n_w
+    Z = np.array(model.function("accel").map(N)(result.t.reshape(1, -1), result.x.T, np.tile(p[:, None], (1, N))))
+    V = np.array(fn.map(N)(result.t.reshape(1, -1), result.x.T, np.tile(p[:, None], (1, N)), Z[:nw, :]))
+    return V, entries
+
+
+def choose(terms, V, entries, tol: float) -> tuple[set, list]:
+    """Keys of the terms to drop and, per term, its largest relative contribution."""
+    peak = np.abs(V).max(axis=1) if V.size else np.zeros(len(entries))
+    rows = {}
+    for (k, row), pk in zip(entries, peak):
+        rows[row] = max(rows.get(row, 0.0), pk)
+    rel = np.zeros(len(terms))
+    for (k, row), pk in zip(entries, peak):
+        rel[k] = max(rel[k], pk / rows[row] if rows[row] > 0 else 0.0)
+    drop = {tm.key for k, tm in enumerate(terms) if not tm.load and rel[k] < tol}
+    return drop, list(rel)
+
+
+def pruned_prepared(prep: Prepared, keys) -> Prepared:
+    """``prep`` with the terms ``keys`` removed from its equations (and its own content hash)."""
+    part = prep.parts[0]
+    st = replace(part.structure, pruned=frozenset(keys))
+    return replace(prep, parts=(replace(part, structure=st),), digest=content_digest(prep.scene, [st]))
+
+
+def perturbed(scene: Scene, result) -> Scene:
+    """Other initial conditions: modal coordinates 1.2 times the scene's, or, if all are zero, mode 1 at a
+    tenth of its largest excursion in the full run; a free frame also spins 10 % faster."""
+    ini = scene.initial
+    if any(ini.modes):
+        modes = tuple(1.2 * m for m in ini.modes)
+    else:
+        names = list(result.layout.x)
+        eta1 = result.x[:, names.index("eta_1")] if "eta_1" in names else np.zeros(1)
+        modes = (0.1 * float(np.abs(eta1).max()) or 1e-3,)
+    changes = {"modes": modes}
+    if scene.motion.kind == "free":
+        changes["angular_velocity"] = tuple(1.1 * w for w in ini.angular_velocity)
+    return replace(scene, initial=replace(ini, **changes))
+
+
+def output_errors(full, other) -> dict:
+    """Per output: max |y_other - y_full| / max |y_full| (outputs that stay zero: absolute)."""
+    out = {}
+    for i, nm in enumerate(full.layout.y):
+        ref = float(np.abs(full.y[:, i]).max())
+        d = float(np.abs(other.y[:, i] - full.y[:, i]).max()) if np.all(np.isfinite(other.y[:, i])) else float("inf")
+        out[nm] = d / ref if ref > 0 else d
+    return out
+
+
+def time_per_evaluation(models, result, p, repeats: int = 7) -> list[float]:
+    """Seconds per evaluation of each model's compiled DAE residual at the states of ``result`` (mapped
+    calls, inputs converted once; the models are timed in turn and the best of ``repeats`` is kept)."""
+    import casadi as ca
+    N = len(result.t)
+    Z = np.array(models[0].function("accel").map(N)(result.t.reshape(1, -1), result.x.T,
+                                                    np.tile(p[:, None], (1, N))))
+    args = [ca.DM(a) for a in (result.t.reshape(1, -1), result.x.T, Z, np.tile(p[:, None], (1, N)),
+                               np.zeros((0, N)))]
+    fs = [m.function("dae").map(N) for m in models]
+    reps = max(1, int(20000 / N))
+    best = [float("inf")] * len(fs)
+    for _ in range(repeats):
+        for k, f in enumerate(fs):
+            tic = time.perf_counter()
+            for _ in range(reps):
+                f(*args)
+            best[k] = min(best[k], (time.perf_counter() - tic) / (reps * N))
+    return best
+
+
+def _instructions(b) -> int:
+    return next(int(f["instructions"]) for f in b.manifest["functions"] if f["key"] == "dae")
+
+
+def prune_scene(scene: Scene, tol: float = 1e-3, out: Path | None = None, cache: Path | None = None,
+                progress=None) -> dict:
+    """Everything ``symflex prune`` does, as one call; returns the report (also written to ``out``)."""
+    from .latex import COUNT_KEYS, frame_context
+    from .pipeline import parameter_vector
+    if scene.jointed:
+        raise ValueError("prune: jointed scenes are not supported yet (one body only)")
+    if not 0 < tol < 1:
+        raise ValueError(f"--tol: must be in (0, 1), got {tol:g}")
+    say = progress or (lambda msg: None)
+    prep = prepare(scene)
+    b = build(prep, cache, say)
+    say("simulating the full model")
+    full = simulate_scene(prep, b)
+    model = load_model(b)
+    say("deriving and measuring every term along the motion")
+    eqs = derive(prep)
+    terms = equation_terms(eqs)
+    V, entries = term_values(prep, eqs, terms, full, model)
+    keys, rel = choose(terms, V, entries, tol)
+    prep2 = pruned_prepared(prep, keys)
+    say(f"dropping {len(keys)} of {len(terms)} terms; building the pruned model")
+    b2 = build(prep2, cache, say)
+    pruned = simulate_scene(prep2, b2)
+    model2 = load_model(b2)
+    eqs2 = derive(prep2)
+
+    say("the perturbed scene")
+    sc_p = perturbed(prep.scene, full)          # initial conditions are not in the hash: the builds serve
+    full_p = simulate_scene(replace(prep, scene=sc_p), b)
+    pruned_p = simulate_scene(replace(prep2, scene=sc_p), b2)
+
+    p = parameter_vector(prep, model.layout)
+    e_tuned, e_pert = output_errors(full, pruned), output_errors(full_p, pruned_p)
+    err_t = max(e_tuned.values(), default=0.0)
+    err_p = max(e_pert.values(), default=0.0)
+    dropped = sorted(((terms[k], rel[k]) for k in range(len(terms)) if terms[k].key in keys),
+                     key=lambda tr: -tr[1])
+    names = [s.name for s in eqs.velocities]
+    report = {
+        "scene": scene.name, "tolerance": tol,
+        "terms": {"total": len(terms), "dropped": len(keys), "kept": len(terms) - len(keys)},
+        "dropped": [{"row": f"d/dt {names[tm.row]}", "entry": tm.key.split(":")[0], "term": str(tm.expr),
+                     "relative_contribution": r} for tm, r in dropped],
+        "operations": {"full": eqs.counts["total_ops"], "pruned": eqs2.counts["total_ops"]},
+        "instructions_dae": {"full": _instructions(b), "pruned": _instructions(b2)},
+        "time_per_evaluation_s": dict(zip(("full", "pruned"), time_per_evaluation([model, model2], full, p))),
+        "simulation_time_s": {"full": full.stats.get("wall_time_s"), "pruned": pruned.stats.get("wall_time_s")},
+        "error": {"tuned": {"max": err_t, "within_tolerance": err_t <= tol, "outputs": e_tuned},
+                  "perturbed": {"max": err_p, "within_tolerance": err_p <= tol, "outputs": e_pert,
+                                "initial_modes": list(sc_p.initial.modes),
+                                "initial_angular_velocity": list(sc_p.initial.angular_velocity)}},
+        "builds": {"full": str(b.directory), "pruned": str(b2.directory)},
+        "effects": prep.effects.to_dict() if prep.effects is not None else None,
+    }
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        from .codegen import _env
+        ctx_full, ctx_pruned = frame_context(eqs), frame_context(eqs2)
+        ctx_full["frame"] = f"{ctx_full['frame']} (full)"
+        ctx_pruned["frame"] = f"{ctx_pruned['frame']} (pruned, tol {tol:g})"
+        tex = _env().get_template("equations.tex.j2").render(scene=scene.name, frames=[ctx_full, ctx_pruned],
+                                                             count_keys=COUNT_KEYS)
+        files = {"json": out / "prune.json", "tex": out / "equations_pruned.tex"}
+        write_atomic(files["tex"], tex)
+        report["files"] = {k: str(v) for k, v in files.items()}
+        write_atomic(files["json"], json.dumps(report, indent=2, sort_keys=True) + "\n")
+    return report
+
+
+def report_lines(r: dict, max_terms: int = 12) -> list[str]:
+    """The report for people."""
+    tol = r["tolerance"]
+    lines = [f"terms: {r['terms']['dropped']} of {r['terms']['total']} dropped (contribution < {tol:g} "
+             f"of the row's largest)"]
+    for d in r["dropped"][:max_terms]:
+        lines.append(f"  {d['row']:18s} {d['entry']:8s} {d['relative_contribution']:.2e}  {d['term']}")
+    if len(r["dropped"]) > max_terms:
+        lines.append(f"  ... {len(r['dropped']) - max_terms} more in prune.json")
+    o, ins, tp = r["operations"], r["instructions_dae"], r["time_per_evaluation_s"]
+    lines.append(f"operations (sympy count): {o['full']} -> {o['pruned']}")
+    lines.append(f"instructions of the DAE residual: {ins['full']} -> {ins['pruned']}")
+    lines.append(f"time per evaluation: {tp['full'] * 1e9:.0f} ns -> {tp['pruned'] * 1e9:.0f} ns")
+    st = r["simulation_time_s"]
+    lines.append(f"simulation: {st['full'] * 1e3:.1f} ms -> {st['pruned'] * 1e3:.1f} ms")
+    for k in ("tuned", "perturbed"):
+        e = r["error"][k]
+        lines.append(f"error against the full model ({k} scene): {e['max']:.3g} "
+                     f"({'within' if e['within_tolerance'] else 'NOT within'} the tolerance {tol:g})")
+    return lines
