@@ -413,6 +413,9 @@ def test_docs_mention_every_key():
                "initial quaternion orientation velocity angular_velocity mode_rates gravity loads type point value "
                "outputs component mode simulation t_end n_output integrator rtol atol rk_steps max_num_steps "
                "build optimization jacobian parameters bodies name joint parent at drive q0 u0 initial_modes "
-               "initial_mode_rates geometric_stiffening tip_mass tip_inertia analysis sweep frequencies frequency_scale com inertia".split())
+               "initial_mode_rates geometric_stiffening tip_mass tip_inertia analysis sweep frequencies frequency_scale com inertia "
+               "effects effects_tolerance".split())
+    from symflex.effects import EFFECTS
+    words += list(EFFECTS)
     for w in words:
         assert f"`{w}" in doc, w
