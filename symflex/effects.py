@@ -276,7 +276,7 @@ def _axial_unexcited(scene, axial) -> bool:
                    for i in axial)
 
 
-def resolve(scene, spec_body, body, inv, inv_linear, frequencies_rad) -> EffectReport:
+def resolve(scene, spec_body, body, inv, inv_linear) -> EffectReport:
     """Decide, effect by effect, what the scene keeps and why.
 
     ``body``: the source body (before the frame basis; its mode indices are the scene's),
@@ -305,12 +305,20 @@ def resolve(scene, spec_body, body, inv, inv_linear, frequencies_rad) -> EffectR
     G = _planar_view(inv.G, "vec_z", planar) if n > 1 else np.zeros(0)
     J1f = _axis_form(inv.J1, axis) if n else np.zeros(0)
 
+    # A relative stiffness change r shifts a frequency by r/2: in a free vibration (modes moving at t = 0) the
+    # phase error grows to r/2 * omega_j * t_end, so the estimate is r times max(1, omega_j t_end / 2);
+    # a response forced from rest is quasi-static-like and changes by about r.
+    free_vibration = not at_rest
+    drift = np.maximum(1.0, 0.5 * np.sqrt(w2) * scene.simulation.t_end) if free_vibration else np.ones(n)
+
     def diag_ratio(T3):
-        """max_j |k^T T_jj k| / K_jj."""
+        """max_j |k^T T_jj k| / K_jj, times the phase drift of a free vibration."""
         if T3 is None or not n:
             return 0.0
         d = _axis_form(np.stack([T3[j, j] for j in range(n)]), axis)
-        return float(np.max(np.where(K > 0, d / np.where(K > 0, K, 1.0), math.inf)))
+        return float(np.max(np.where(K > 0, drift * d / np.where(K > 0, K, 1.0), math.inf)))
+
+    drift_note = " x max(1, omega_j t_end / 2) (free vibration)" if free_vibration else ""
 
     def absent(e, why):
         return Decision(e, "absent", why)
@@ -420,7 +428,7 @@ def _auto(e, c) -> Decision:
                         "S and alpha multiply only zero frame accelerations")
         return keep("S, alpha couple the frame's accelerations to the modes")
     if e == "centrifugal_softening":
-        return by_estimate(om**2 * c["diag_ratio"](c["J2lin"]), "Omega^2 |J2_jj| / K_jj")
+        return by_estimate(om**2 * c["diag_ratio"](c["J2lin"]), "Omega^2 |J2_jj| / K_jj" + c["drift_note"])
     if e == "inertia_variation":
         if not prescribed:
             return keep("a rotating free frame: J(eta) enters its rotation")
@@ -429,7 +437,8 @@ def _auto(e, c) -> Decision:
         J1f = c["J1f"]
         if J1f.size and float(J1f.max()) > _ZERO * max(float(np.abs(c["inv"].J1).max()), 1e-300):
             return keep("centrifugal load 1/2 omega . J1_j omega is nonzero")
-        return by_estimate(om**2 * c["diag_ratio"](c["J2lin"]), "Omega^2 |J2_jj| / K_jj (J1 load is zero)")
+        return by_estimate(om**2 * c["diag_ratio"](c["J2lin"]),
+                           "Omega^2 |J2_jj| / K_jj" + c["drift_note"] + " (the J1 load is zero)")
     if e == "coriolis_coupling":
         if not prescribed:
             return keep("a rotating free frame: G enters its angular momentum")
@@ -442,18 +451,21 @@ def _auto(e, c) -> Decision:
         for j in range(n):
             for k in range(n):
                 if j != k:
-                    g = float(np.linalg.norm(np.atleast_1d(G[j, k])))
+                    gjk = np.atleast_1d(G[j, k])
+                    g = float(abs(gjk @ c["axis"])) if c["axis"] is not None and gjk.size == 3 else \
+                        float(np.linalg.norm(gjk))     # only k . G_jk acts for rotation about a fixed axis k
                     wjk = math.sqrt(math.sqrt(w2[j] * w2[k])) if w2[j] * w2[k] > 0 else 0.0
-                    est = max(est, om * g / math.sqrt(Me[j] * Me[k]) / wjk if wjk > 0 else math.inf)
-        return by_estimate(est, "Omega |G_jk| / (sqrt(M_jj M_kk) omega)")
+                    dr = max(c["drift"][j], c["drift"][k])
+                    est = max(est, dr * om * g / math.sqrt(Me[j] * Me[k]) / wjk if wjk > 0 else math.inf)
+        return by_estimate(est, "Omega |G_jk| / (sqrt(M_jj M_kk) omega)" + c["drift_note"])
     if e == "geometric_stiffening":
         inv, n = c["inv"], c["n"]
         est = om**2 * c["diag_ratio"](c["J2g"])
         if inv.S2 is not None and n:
             K = c["K"]
-            s2 = np.array([np.linalg.norm(inv.S2[j, j]) for j in range(n)]) / np.where(K > 0, K, 1.0)
+            s2 = c["drift"] * np.array([np.linalg.norm(inv.S2[j, j]) for j in range(n)]) / np.where(K > 0, K, 1.0)
             est += 2 * (mb.accel + om * mb.speed) * float(s2.max())
-        return by_estimate(est, "(Omega^2 |J2g_jj| + 2 |a| |S2_jj|) / K_jj")
+        return by_estimate(est, "(Omega^2 |J2g_jj| + 2 |a| |S2_jj|) / K_jj" + c["drift_note"])
     if e == "axial_modes":
         if _axial_unexcited(c["scene"], c["classes"]["axial"]):
             return drop("nothing drives the axial modes (no rotation, axial acceleration, force or gravity)")

@@ -175,7 +175,7 @@ def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
     report, drop = None, frozenset()
     if resolve_effects:
         inv_lin = compute_invariants(body_t.with_(second_order=None)) if inv.second_order else inv
-        report = fx.resolve(scene, spec, body, inv, inv_lin, None)
+        report = fx.resolve(scene, spec, body, inv, inv_lin)
         if report.dropped_modes:
             keep = [i for i in range(body.n_modes) if i not in report.dropped_modes]
             body_t, caxes, inv = _basis(fx.select_modes(body, keep), spec.frame, axes, path)
@@ -188,7 +188,6 @@ def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
             elif report.off("centrifugal_softening"):   # J2 linear, J2g geometric (Structure.j2_split)
                 inv = replace(inv, J2=inv_lin.J2, J2g=inv.J2 - inv_lin.J2)
         drop = report.equation_drop
-        spec = scene.bodies[index]
     structure = Structure(inv.n_modes, spec.frame, scene.planar, zero_pattern(inv), tuple(caxes),
                           inv.second_order, drop=drop)
     damping = None

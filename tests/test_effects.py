@@ -207,6 +207,19 @@ def test_spin_up_beam_auto_keeps_stiffening_a_tenth_of_the_speed_drops_it():
     assert 0.005 < slow.to_dict()["effects"]["geometric_stiffening"]["estimate"] < TOL
 
 
+def test_auto_counts_the_phase_drift_of_a_free_vibration():
+    """A small stiffness change r shifts a frequency by r/2, and a free vibration accumulates it over the run:
+    the tumbling beam keeps centrifugal softening (estimate r omega t / 2 = 0.22), and dropping it indeed
+    changes the tip deflection by that order (measured 0.31), not by r (1.4e-3)."""
+    sc = scene("tumble", effects="auto")
+    d = prepare(sc).effects.to_dict()["effects"]["centrifugal_softening"]
+    assert d["status"] == "kept" and d["estimate"] > TOL
+    _, full = run(scene("tumble"))
+    _, off = run(scene("tumble", effects=("centrifugal_softening",)))
+    change = rel_change(full, off, "tip_y")
+    assert change > TOL and d["estimate"] / 10 < change < 10 * d["estimate"]
+
+
 def test_stiffening_off_is_the_beam_without_second_order_shapes():
     """An independent construction: the example whose beam has no second-order shapes at all."""
     prep, off = run(scene("spin_up_beam", effects=("geometric_stiffening",)))
