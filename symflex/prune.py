@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import logging
-import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -138,25 +137,65 @@ def output_errors(full, other) -> dict:
     return out
 
 
-def time_per_evaluation(models, result, p, repeats: int = 7) -> list[float]:
-    """Seconds per evaluation of each model's compiled DAE residual at the states of ``result`` (mapped
-    calls, inputs converted once; the models are timed in turn and the best of ``repeats`` is kept)."""
-    import casadi as ca
+def _samples(model, result, p):
+    """(t, x, z, p) columns along the trajectory, z the consistent accelerations."""
     N = len(result.t)
-    Z = np.array(models[0].function("accel").map(N)(result.t.reshape(1, -1), result.x.T,
-                                                    np.tile(p[:, None], (1, N))))
-    args = [ca.DM(a) for a in (result.t.reshape(1, -1), result.x.T, Z, np.tile(p[:, None], (1, N)),
-                               np.zeros((0, N)))]
-    fs = [m.function("dae").map(N) for m in models]
-    reps = max(1, int(20000 / N))
-    best = [float("inf")] * len(fs)
-    for _ in range(repeats):
-        for k, f in enumerate(fs):
-            tic = time.perf_counter()
-            for _ in range(reps):
-                f(*args)
-            best[k] = min(best[k], (time.perf_counter() - tic) / (reps * N))
-    return best
+    Z = np.array(model.function("accel").map(N)(result.t.reshape(1, -1), result.x.T, np.tile(p[:, None], (1, N))))
+    return result.t, result.x, Z.T
+
+
+def c_time_per_evaluation(b, samples, p, seconds: float = 0.2) -> float | None:
+    """Seconds per call of the compiled DAE residual, timed by a small C program (no Python, no CasADi
+    call overhead) that cycles through the trajectory's states; None without a C compiler."""
+    import os
+    import shutil
+    import subprocess
+    import tempfile
+
+    from .codegen import CFLAGS
+    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    if not cc:
+        return None
+    name = b.manifest["name"]
+    fn = next(f for f in b.manifest["functions"] if f["key"] == "dae")
+    ins = [i for i in fn["inputs"] if i["size"]]
+    outs = [o for o in fn["outputs"] if o["size"]]
+    t, X, Z = samples
+    S = min(len(t), 64)
+    idx = np.linspace(0, len(t) - 1, S).astype(int)
+    cols = {"t": t[idx, None], "x": X[idx], "z": Z[idx], "p": np.tile(p, (S, 1))}
+
+    def arr(nm, a):
+        return f"static const double {nm}_s[{S}][{a.shape[1]}] = {{" + ",".join(
+            "{" + ",".join(repr(float(v)) for v in row) + "}" for row in a) + "};\n"
+    src = ["#define _POSIX_C_SOURCE 199309L\n#include <stdio.h>\n#include <time.h>\n",
+           f'#include "{name}_model.h"\n']
+    src += [arr(i["name"], cols[i["name"]]) for i in ins]
+    src += [f"static double {o['name']}_o[{o['size']}];\n" for o in outs]
+    call = f"{name}_eval_dae(" + ", ".join([f"{i['name']}_s[k % {S}]" for i in ins] + [f"{o['name']}_o" for o in outs]) + ")"
+    src.append(
+        "static double now(void) { struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); "
+        "return ts.tv_sec + 1e-9 * ts.tv_nsec; }\n"
+        "int main(void) {\n  long k, n = 1000; double t0, dt, best = 1e300, sum = 0; int r;\n"
+        f"  for (;;) {{ t0 = now(); for (k = 0; k < n; ++k) {{ if ({call}) return 1; sum += {outs[0]['name']}_o[0]; }}\n"
+        f"    dt = now() - t0; if (dt > {seconds / 5!r}) break; n *= 2; }}\n"
+        f"  for (r = 0; r < 5; ++r) {{ t0 = now(); for (k = 0; k < n; ++k) {{ if ({call}) return 1; "
+        f"sum += {outs[0]['name']}_o[0]; }}\n    dt = (now() - t0) / n; if (dt < best) best = dt; }}\n"
+        '  printf("%.6e %g\\n", best, sum);\n  return 0;\n}\n')
+    d = b.directory
+    with tempfile.TemporaryDirectory() as tmp:
+        drv, exe = Path(tmp) / "timing.c", Path(tmp) / "timing"
+        drv.write_text("".join(src))
+        cmd = [cc, *CFLAGS, b.manifest.get("opt_level_used", "-O2"), "-I", str(d), str(drv), str(d / f"{name}.c"),
+               str(d / f"{name}_model.c"), "-o", str(exe), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            log.warning("timing driver did not compile: %s", proc.stderr[-2000:])
+            return None
+        out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120)
+        if out.returncode != 0:
+            return None
+        return float(out.stdout.split()[0])
 
 
 def _instructions(b) -> int:
@@ -187,7 +226,6 @@ def prune_scene(scene: Scene, tol: float = 1e-3, out: Path | None = None, cache:
     say(f"dropping {len(keys)} of {len(terms)} terms; building the pruned model")
     b2 = build(prep2, cache, say)
     pruned = simulate_scene(prep2, b2)
-    model2 = load_model(b2)
     eqs2 = derive(prep2)
 
     say("the perturbed scene")
@@ -209,7 +247,8 @@ def prune_scene(scene: Scene, tol: float = 1e-3, out: Path | None = None, cache:
                      "relative_contribution": r} for tm, r in dropped],
         "operations": {"full": eqs.counts["total_ops"], "pruned": eqs2.counts["total_ops"]},
         "instructions_dae": {"full": _instructions(b), "pruned": _instructions(b2)},
-        "time_per_evaluation_s": dict(zip(("full", "pruned"), time_per_evaluation([model, model2], full, p))),
+        "time_per_evaluation_s": {"full": c_time_per_evaluation(b, _samples(model, full, p), p),
+                                  "pruned": c_time_per_evaluation(b2, _samples(model, full, p), p)},
         "simulation_time_s": {"full": full.stats.get("wall_time_s"), "pruned": pruned.stats.get("wall_time_s")},
         "error": {"tuned": {"max": err_t, "within_tolerance": err_t <= tol, "outputs": e_tuned},
                   "perturbed": {"max": err_p, "within_tolerance": err_p <= tol, "outputs": e_pert,
@@ -246,7 +285,9 @@ def report_lines(r: dict, max_terms: int = 12) -> list[str]:
     o, ins, tp = r["operations"], r["instructions_dae"], r["time_per_evaluation_s"]
     lines.append(f"operations (sympy count): {o['full']} -> {o['pruned']}")
     lines.append(f"instructions of the DAE residual: {ins['full']} -> {ins['pruned']}")
-    lines.append(f"time per evaluation: {tp['full'] * 1e9:.0f} ns -> {tp['pruned'] * 1e9:.0f} ns")
+    if tp["full"] is not None and tp["pruned"] is not None:
+        lines.append(f"time per evaluation of the DAE residual (C): {tp['full'] * 1e9:.0f} ns -> "
+                     f"{tp['pruned'] * 1e9:.0f} ns")
     st = r["simulation_time_s"]
     lines.append(f"simulation: {st['full'] * 1e3:.1f} ms -> {st['pruned'] * 1e3:.1f} ms")
     for k in ("tuned", "perturbed"):
