@@ -265,6 +265,17 @@ def test_default_is_all_and_keeps_the_structure_key():
     assert prep.effects.kept == ("gyroscopic", "inertia_variation", "centrifugal_softening")
 
 
+def test_cli_run_prints_the_effect_decisions(tmp_path, capsys):
+    from symflex.cli import main
+    assert main(["run", str(EX / "spin_up_beam_slow.yaml"), "--out", str(tmp_path), "--no-plot", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert "effects (auto, tolerance 0.02):" in out
+    assert "geometric_stiffening   dropped" in out and "rigid_coupling         kept" in out
+    import json
+    s = json.loads((tmp_path / "summary.json").read_text())["effects"]
+    assert "geometric_stiffening" in s["dropped"] and s["effects"]["geometric_stiffening"]["estimate"] < TOL
+
+
 def test_summary_records_the_effects(tmp_path):
     from symflex.run import run_scene
     r = run_scene(scene("shaker", effects="auto"), tmp_path, plot=False)
