@@ -163,6 +163,7 @@ def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
     """One body's numeric stage; with ``resolve_effects`` (one-body scenes) also the effect decisions,
     applied to the body and its invariants. Returns (part, effect report or None)."""
     from . import effects as fx
+    from .effect_rules import resolve
     spec = scene.bodies[index]
     path = f"bodies[{index}]"
     body = build_body(spec, path)
@@ -175,7 +176,7 @@ def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
     report, drop = None, frozenset()
     if resolve_effects:
         inv_lin = compute_invariants(body_t.with_(second_order=None)) if inv.second_order else inv
-        report = fx.resolve(scene, spec, body, inv, inv_lin)
+        report = resolve(scene, spec, body, inv, inv_lin)
         if report.dropped_modes:
             keep = [i for i in range(body.n_modes) if i not in report.dropped_modes]
             body_t, caxes, inv = _basis(fx.select_modes(body, keep), spec.frame, axes, path)

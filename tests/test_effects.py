@@ -238,6 +238,10 @@ def test_exact_zeros_of_a_shaker_leave_the_result_unchanged_to_round_off():
     assert prep.structure.n_modes == 2           # the axial mode is gone
     assert rel_change(full, auto, "tip_y") < 1e-6
 
+    def instructions(b):   # CasADi instructions of the compiled DAE residual
+        return next(f["instructions"] for f in b.manifest["functions"] if f["key"] == "dae")
+    assert instructions(build(prep)) < instructions(build(prepare(sc)))
+
 
 EQUATION_EFFECTS = [("rigid_coupling", "spin_up_beam"), ("inertia_variation", "two_mass"),
                     ("gyroscopic", "tumble"), ("coriolis_coupling", "tumble"),

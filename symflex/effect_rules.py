@@ -1,0 +1,354 @@
+"""The rules behind ``effects``: which effects a scene keeps, and why (docs/effects.md).
+
+:func:`resolve` reports every effect as kept, dropped or absent. Under ``auto`` it first drops what is
+exactly zero for the scene (the invariants vanish, the frame does not rotate, the scene is symmetric
+about the body's plane, ...), then what a nondimensional group estimates to be below
+``effects_tolerance``; the groups compare an effect's generalized force with the elastic force K eta.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import numpy as np
+
+from .effects import EFFECTS, MODE_EFFECTS, Decision, EffectReport, mode_classes
+from .expr import Num
+from .validate import SceneError
+
+_SAMPLES = 2001            # time samples for the bounds of a prescribed motion
+_ZERO = 1e-11              # relative size below which an invariant counts as zero
+
+
+# ---------------------------------------------------------------------------
+# what the scene's motion can do
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MotionBounds:
+    """Bounds of the frame motion over the run (inf: not known in advance)."""
+
+    omega: float          # max |omega|, rad/s
+    speed: float          # max |v| of the origin, m/s
+    accel: float          # max |a| of the origin, plus |g|, m/s^2
+    omega_dot: float      # max |d omega / dt|
+    rotating: bool        # omega not identically zero
+    axis: np.ndarray | None  # fixed rotation axis (body components) if known
+
+
+def motion_bounds(scene, body_at_rest: bool) -> MotionBounds:
+    """Bounds of the frame's motion: sampled from a prescribed motion, from the initial state of a free one."""
+    g = float(np.linalg.norm(scene.gravity))
+    if scene.motion.kind == "prescribed":
+        import casadi as ca
+
+        from . import expr as ex
+        t = ca.SX.sym("t")
+        vals = {k: float(v) for k, v in scene.parameters.items()}
+        vals["t"] = t
+        th = ca.SX(ex.to_casadi(scene.motion.angle, vals))
+        R = ca.vertcat(*[ca.SX(ex.to_casadi(e, vals)) for e in scene.motion.position])
+        thd, Rd = ca.jacobian(th, t), ca.jacobian(R, t)
+        thdd, Rdd = ca.jacobian(thd, t), ca.jacobian(Rd, t)
+        f = ca.Function("bounds", [t], [thd, thdd, ca.norm_2(Rd), ca.norm_2(Rdd)])
+        ts = np.linspace(0.0, scene.simulation.t_end, _SAMPLES)
+        w, wd, v, a = (np.abs(np.array(x)).ravel() for x in f.map(_SAMPLES)(ts.reshape(1, -1)))
+        rotating = ca.depends_on(th, t)
+        return MotionBounds(float(w.max()), float(v.max()), float(a.max()) + g, float(wd.max()), bool(rotating),
+                            np.array(scene.motion.axis))
+    ini = scene.initial
+    om = float(np.linalg.norm(ini.angular_velocity))
+    loaded = bool(scene.loads) or g > 0
+    if body_at_rest and om == 0 and not loaded:
+        return MotionBounds(0.0, float(np.linalg.norm(ini.velocity)), 0.0, 0.0, False, None)
+    if loaded:
+        inf = math.inf
+        return MotionBounds(inf, inf, inf, inf, True, None)
+    axis = np.array(ini.angular_velocity) / om if om > 0 else None
+    return MotionBounds(om, float(np.linalg.norm(ini.velocity)), 0.0, 0.0, True, axis)
+
+
+def _zero(a) -> bool:
+    return a is None or a.size == 0 or float(np.abs(a).max(initial=0.0)) == 0.0
+
+
+def _axis_form(T: np.ndarray, axis) -> np.ndarray:
+    """|k^T T k| for a fixed axis k, else the spectral norm of each 3x3 block (last two axes)."""
+    if axis is not None:
+        return np.abs(np.einsum("a,...ab,b->...", axis, T, axis))
+    return np.linalg.norm(T, ord=2, axis=(-2, -1)) if T.size else np.zeros(T.shape[:-2])
+
+
+def _planar_view(a: np.ndarray, kind: str, planar: bool):
+    """Components of an invariant that can act in a planar scene (the rest are forced to zero)."""
+    if not planar:
+        return a
+    if kind == "vec_z":            # alpha (3, n) / G (..., 3): only z acts
+        return a[..., 2] if a.ndim == 3 else a[2]
+    if kind == "vec_xy":           # S (3, n)
+        return a[:2]
+    return a                        # tensors: handled through the axis form
+
+
+# ---------------------------------------------------------------------------
+# the decision
+# ---------------------------------------------------------------------------
+def _in_plane_symmetric(scene, body, oop) -> bool:
+    """The scene is symmetric about the body's xy plane, so out-of-plane coordinates stay zero."""
+    if float(np.abs(body.nodes[:, 2]).max(initial=0.0)) > 1e-12 * max(float(np.abs(body.nodes).max()), 1e-300):
+        return False
+    n_in = [i for i in range(body.n_modes) if i not in oop]
+    if n_in and float(np.abs(body.modes[n_in][:, :, 2]).max()) > 0:
+        return False
+    if scene.gravity[2] != 0:
+        return False
+    for ld in scene.loads:
+        if any(ld.value[j] != Num(0.0) for j in ((2,) if ld.kind == "force" else (0, 1))):
+            return False
+    if scene.motion.kind == "prescribed":
+        return abs(scene.motion.axis[2]) == 1.0 and scene.motion.position[2] == Num(0.0)
+    ini = scene.initial
+    if ini.position[2] or ini.velocity[2] or ini.angular_velocity[0] or ini.angular_velocity[1]:
+        return False
+    if ini.quaternion[1] or ini.quaternion[2]:
+        return False
+    return not any(i < len(ini.modes) and ini.modes[i] or i < len(ini.mode_rates) and ini.mode_rates[i]
+                   for i in oop)
+
+
+def _axial_unexcited(scene, axial) -> bool:
+    """Nothing drives the beam's axial modes: a non-rotating prescribed frame, no axial acceleration, force or
+    gravity, and no initial axial motion (the modal mass and stiffness do not couple them to bending)."""
+    import casadi as ca
+
+    from . import expr as ex
+    if scene.motion.kind != "prescribed":
+        return False
+    t = ca.SX.sym("t")
+    vals = {k: float(v) for k, v in scene.parameters.items()}
+    vals["t"] = t
+    th = ca.SX(ex.to_casadi(scene.motion.angle, vals))
+    if ca.depends_on(th, t):
+        return False
+    k = np.array(scene.motion.axis)
+    th0 = float(ca.Function("th", [t], [th])(0.0))
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    A = np.eye(3) + math.sin(th0) * K + (1 - math.cos(th0)) * K @ K
+    ex_ = A[:, 0]                          # body x in inertial components
+    R = ca.vertcat(*[ca.SX(ex.to_casadi(e, vals)) for e in scene.motion.position])
+    if ca.depends_on(ca.dot(ca.DM(ex_), R), t):
+        return False
+    if abs(float(np.dot(ex_, scene.gravity))) > 0:
+        return False
+    if any(ld.kind == "force" for ld in scene.loads):
+        return False
+    ini = scene.initial
+    return not any(i < len(ini.modes) and ini.modes[i] or i < len(ini.mode_rates) and ini.mode_rates[i]
+                   for i in axial)
+
+
+def resolve(scene, spec_body, body, inv, inv_linear) -> EffectReport:
+    """Decide, effect by effect, what the scene keeps and why.
+
+    ``body``: the source body (before the frame basis; its mode indices are the scene's),
+    ``inv``: the invariants in the frame's basis, ``inv_linear``: the same without second-order shapes.
+    """
+    es = scene.effects
+    tol = es.tolerance
+    planar = scene.planar
+    n = inv.n_modes
+    classes = mode_classes(body, spec_body.source_type)
+    ini = scene.initial
+    at_rest = not any(ini.modes) and not any(ini.mode_rates)
+    mb = motion_bounds(scene, at_rest)
+    prescribed = scene.motion.kind == "prescribed"
+    reactions = any(o.kind.startswith("reaction") for o in scene.outputs)
+    fixed_origin = prescribed and mb.speed == 0.0
+    axis = np.array([0.0, 0.0, 1.0]) if planar else mb.axis
+    K = np.diag(inv.K) if n else np.zeros(0)
+    Me = np.diag(inv.Me) if n else np.zeros(0)
+    w2 = np.where(K > 0, K / np.where(Me > 0, Me, 1.0), 0.0)
+
+    J2lin = inv_linear.J2 if n else np.zeros((0, 0, 3, 3))
+    J2g = inv.J2 - inv_linear.J2 if inv.second_order else None
+    S = _planar_view(inv.S, "vec_xy", planar)
+    alpha = _planar_view(inv.alpha, "vec_z", planar)
+    G = _planar_view(inv.G, "vec_z", planar) if n > 1 else np.zeros(0)
+    J1f = _axis_form(inv.J1, axis) if n else np.zeros(0)
+
+    # A relative stiffness change r shifts a frequency by r/2: in a free vibration (modes moving at t = 0) the
+    # phase error grows to r/2 * omega_j * t_end, so the estimate is r times max(1, omega_j t_end / 2);
+    # a response forced from rest is quasi-static-like and changes by about r.
+    free_vibration = not at_rest
+    drift = np.maximum(1.0, 0.5 * np.sqrt(w2) * scene.simulation.t_end) if free_vibration else np.ones(n)
+
+    def diag_ratio(T3):
+        """max_j |k^T T_jj k| / K_jj, times the phase drift of a free vibration."""
+        if T3 is None or not n:
+            return 0.0
+        d = _axis_form(np.stack([T3[j, j] for j in range(n)]), axis)
+        return float(np.max(np.where(K > 0, drift * d / np.where(K > 0, K, 1.0), math.inf)))
+
+    drift_note = " x max(1, omega_j t_end / 2) (free vibration)" if free_vibration else ""
+
+    def absent(e, why):
+        return Decision(e, "absent", why)
+
+    # absence: the scene has no such terms at all
+    ab = {}
+    if _zero(S) and _zero(alpha):
+        ab["rigid_coupling"] = f"S and alpha vanish (frame {spec_body.frame}, the body's zero pattern)"
+    if n < 2:
+        ab["coriolis_coupling"] = "fewer than two modes: G_mk needs two"
+    elif np.abs(G).max(initial=0.0) <= _ZERO * max(float(np.abs(inv.Me).max()), 1e-300):
+        ab["coriolis_coupling"] = "G_mk = 0 for this body (modes along one direction)"
+    jscale = math.sqrt(max(float(np.abs(inv.J0).max()), 1e-300) * max(float(np.abs(inv.Me).max(initial=0.0)), 1e-300))
+    mscale = max(float(np.abs(inv.Me).max(initial=0.0)), 1e-300)
+    zaxis = np.array([0.0, 0.0, 1.0]) if planar else None     # structural absence: any rotation in 3-D
+    J1a = _axis_form(inv.J1, zaxis) if n else np.zeros(0)
+    J2a = _axis_form(J2lin, zaxis) if n else np.zeros(0)
+    if not n or (float(J1a.max(initial=0.0)) <= _ZERO * jscale and float(J2a.max(initial=0.0)) <= _ZERO * mscale):
+        ab["inertia_variation"] = "J1 and J2 vanish" + (" about z" if planar else "")
+    if not n or float(J2a.max(initial=0.0)) <= _ZERO * mscale:
+        ab["centrifugal_softening"] = "J2 vanishes" + (" about z" if planar else "")
+    if not inv.second_order:
+        ab["geometric_stiffening"] = ("no second-order shapes (a beam with geometric_stiffening: true "
+                                      "and ends clamped-free or pinned-free has them)")
+    if not any(scene.gravity):
+        ab["gravity"] = "gravity is zero"
+    if spec_body.damping_ratio == 0 or not n:
+        ab["damping"] = "damping_ratio is 0"
+    if not classes["axial"]:
+        ab["axial_modes"] = "no axial modes (beam axial_modes: 0, or not a beam)"
+    if planar:
+        ab["out_of_plane"] = "planar scene: out-of-plane motion is excluded"
+    elif not classes["out_of_plane"]:
+        ab["out_of_plane"] = "no out-of-plane (z) modes"
+
+    ctx = SimpleNamespace(mb=mb, tol=tol, scene=scene, body=body, spec_body=spec_body, inv=inv, n=n, K=K, Me=Me,
+                          w2=w2, axis=axis, G=G, J1f=J1f, J2lin=J2lin, J2g=J2g, classes=classes,
+                          prescribed=prescribed, reactions=reactions, fixed_origin=fixed_origin,
+                          diag_ratio=diag_ratio, drift=drift, drift_note=drift_note)
+    decisions = []
+    for e in EFFECTS:
+        if e in ab:   # auto drops an exact zero; all and lists report it as absent
+            decisions.append(Decision(e, "dropped", f"exactly zero: {ab[e]}") if es.mode == "auto"
+                             else absent(e, ab[e]))
+        elif es.mode == "all":
+            decisions.append(Decision(e, "kept", "effects: all"))
+        elif es.mode == "list":
+            decisions.append(Decision(e, "kept", "listed in effects") if e in es.names else
+                             Decision(e, "dropped", "not listed in effects"))
+        else:
+            decisions.append(_auto(e, ctx))
+    dropped_modes = ()
+    for e, key in (("axial_modes", "axial"), ("out_of_plane", "out_of_plane")):
+        if any(d.effect == e and d.status == "dropped" for d in decisions):
+            dropped_modes += classes[key]
+    if dropped_modes and spec_body.frame in ("free_modes", "tisserand"):
+        raise SceneError(f"effects: dropping {', '.join(d.effect for d in decisions if d.effect in MODE_EFFECTS and d.status == 'dropped')} "
+                         f"removes modes, which needs frame attached, centroidal or buckens, got {spec_body.frame}")
+    if dropped_modes and len(dropped_modes) == body.n_modes:
+        raise SceneError("effects: dropping these modes leaves the body without modes; keep axial_modes or "
+                         "out_of_plane")
+    return EffectReport(es.mode, tol, tuple(decisions), tuple(sorted(set(dropped_modes))))
+
+
+def _auto(e, c: SimpleNamespace) -> Decision:
+    """``auto``: exact zeros first, then the nondimensional estimate against the tolerance."""
+    mb, tol = c.mb, c.tol
+    om = mb.omega
+    prescribed, reactions, fixed_origin = c.prescribed, c.reactions, c.fixed_origin
+
+    def keep(why, est=None):
+        return Decision(e, "kept", why, est)
+
+    def drop(why, est=None):
+        return Decision(e, "dropped", why, est)
+
+    def by_estimate(est, what):
+        if est < tol:
+            return drop(f"{what} = {est:.3g} < tolerance {tol:g}", est)
+        return keep(f"{what} = {est:.3g} >= tolerance {tol:g}" if math.isfinite(est) else
+                    f"{what} not bounded in advance (loads on a free frame)", est)
+
+    if e == "gravity":
+        return keep("gravity is given")
+    if e == "damping":
+        K, w2 = c.K, c.w2
+        zeta = c.spec_body.damping_ratio
+        est = zeta * math.sqrt(float(w2.max())) * c.scene.simulation.t_end
+        return by_estimate(est, "decay over the run zeta * omega_max * t_end")
+    if not mb.rotating:
+        if e == "gyroscopic":
+            if not reactions or fixed_origin or not prescribed:
+                return drop("the frame does not rotate (omega = 0): the transport terms vanish"
+                            + ("" if not prescribed or fixed_origin else " in the modal rows, and no reaction outputs"))
+            return keep("the frame does not rotate, but v x P enters the reaction torque of a moving origin")
+        if e in ("inertia_variation", "centrifugal_softening"):
+            return drop("the frame does not rotate (omega = 0): J(eta) enters only through omega")
+        if e == "coriolis_coupling":
+            if reactions:
+                return keep("the frame does not rotate, but reaction outputs see Gamma(eta)")
+            return drop("the frame does not rotate (omega = 0): G enters the modal rows only through omega")
+    if e == "gyroscopic":
+        if prescribed and fixed_origin and not reactions:
+            return drop("prescribed rotation about a fixed origin without reaction outputs: the transport "
+                        "terms enter only the reactions, and v . (omega x S) vanishes")
+        return keep(f"the frame rotates (max |omega| = {om:.3g} rad/s)" if math.isfinite(om) else
+                    "the frame may rotate (loads on a free frame)")
+    if e == "rigid_coupling":
+        if prescribed and fixed_origin and mb.omega_dot == 0 and not reactions:
+            return drop("prescribed constant-rate rotation about a fixed origin without reaction outputs: "
+                        "S and alpha multiply only zero frame accelerations")
+        return keep("S, alpha couple the frame's accelerations to the modes")
+    if e == "centrifugal_softening":
+        return by_estimate(om**2 * c.diag_ratio(c.J2lin), "Omega^2 |J2_jj| / K_jj" + c.drift_note)
+    if e == "inertia_variation":
+        if not prescribed:
+            return keep("a rotating free frame: J(eta) enters its rotation")
+        if reactions:
+            return keep("reaction outputs see J(eta)")
+        J1f = c.J1f
+        if J1f.size and float(J1f.max()) > _ZERO * max(float(np.abs(c.inv.J1).max()), 1e-300):
+            return keep("centrifugal load 1/2 omega . J1_j omega is nonzero")
+        return by_estimate(om**2 * c.diag_ratio(c.J2lin),
+                           "Omega^2 |J2_jj| / K_jj" + c.drift_note + " (the J1 load is zero)")
+    if e == "coriolis_coupling":
+        if not prescribed:
+            return keep("a rotating free frame: G enters its angular momentum")
+        if reactions:
+            return keep("reaction outputs see Gamma(eta)")
+        inv, n = c.inv, c.n
+        Me, w2 = c.Me, c.w2
+        G = np.asarray(c.G)
+        est = 0.0
+        for j in range(n):
+            for k in range(n):
+                if j != k:
+                    gjk = np.atleast_1d(G[j, k])
+                    g = float(abs(gjk @ c.axis)) if c.axis is not None and gjk.size == 3 else \
+                        float(np.linalg.norm(gjk))     # only k . G_jk acts for rotation about a fixed axis k
+                    wjk = math.sqrt(math.sqrt(w2[j] * w2[k])) if w2[j] * w2[k] > 0 else 0.0
+                    dr = max(c.drift[j], c.drift[k])
+                    est = max(est, dr * om * g / math.sqrt(Me[j] * Me[k]) / wjk if wjk > 0 else math.inf)
+        return by_estimate(est, "Omega |G_jk| / (sqrt(M_jj M_kk) omega)" + c.drift_note)
+    if e == "geometric_stiffening":
+        inv, n = c.inv, c.n
+        est = om**2 * c.diag_ratio(c.J2g)
+        if inv.S2 is not None and n:
+            K = c.K
+            s2 = c.drift * np.array([np.linalg.norm(inv.S2[j, j]) for j in range(n)]) / np.where(K > 0, K, 1.0)
+            est += 2 * (mb.accel + om * mb.speed) * float(s2.max())
+        return by_estimate(est, "(Omega^2 |J2g_jj| + 2 |a| |S2_jj|) / K_jj" + c.drift_note)
+    if e == "axial_modes":
+        if _axial_unexcited(c.scene, c.classes["axial"]):
+            return drop("nothing drives the axial modes (no rotation, axial acceleration, force or gravity)")
+        return keep("the axial modes are driven (rotation, axial acceleration, forces or gravity)")
+    if e == "out_of_plane":
+        if _in_plane_symmetric(c.scene, c.body, c.classes["out_of_plane"]):
+            return drop("the scene is symmetric about the xy plane: out-of-plane modes stay zero")
+        return keep("out-of-plane motion is excited")
+    raise AssertionError(e)  # pragma: no cover
+
