@@ -161,7 +161,9 @@ def resolve(scene, spec_body, body, inv, inv_linear) -> EffectReport:
     classes = mode_classes(body, spec_body.source_type)
     ini = scene.initial
     at_rest = not any(ini.modes) and not any(ini.mode_rates)
-    mb = motion_bounds(scene, at_rest)
+    # the motion's bounds matter only to auto (and sampling a prescribed motion costs a little)
+    mb = motion_bounds(scene, at_rest) if es.mode == "auto" else \
+        MotionBounds(math.inf, math.inf, math.inf, math.inf, True, None)
     prescribed = scene.motion.kind == "prescribed"
     reactions = any(o.kind.startswith("reaction") for o in scene.outputs)
     fixed_origin = prescribed and mb.speed == 0.0
