@@ -1,0 +1,183 @@
+"""Named effects: which terms of THEORY.md's equations a scene keeps (docs/effects.md).
+
+An effect is a documented set of terms. A scene says ``effects: all`` (the
+default: every term), a list of the effects to include, or ``auto``: first
+drop what is exactly zero for the scene, then what the nondimensional groups
+estimate to be below ``effects_tolerance``. :func:`resolve` makes that choice
+and says why; the pipeline applies it before the derivation:
+
+* invariant effects zero invariant entries (``rigid_coupling``: S, alpha;
+  ``inertia_variation``: J1, J2; ``coriolis_coupling``: G;
+  ``geometric_stiffening``: the second-order shapes, S2 and the J2 correction);
+* term effects remove terms of the derivation (``gyroscopic``,
+  ``centrifugal_softening``; :mod:`symflex.equations`);
+* forcing effects remove loads (``gravity``, ``damping``);
+* mode effects remove modal coordinates (``axial_modes``, ``out_of_plane``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .validate import SceneError, _show
+
+EFFECTS = ("rigid_coupling", "gyroscopic", "inertia_variation", "coriolis_coupling", "centrifugal_softening",
+           "geometric_stiffening", "gravity", "damping", "axial_modes", "out_of_plane")
+EQUATION_EFFECTS = ("rigid_coupling", "gyroscopic", "inertia_variation", "coriolis_coupling",
+                    "centrifugal_softening")
+MODE_EFFECTS = ("axial_modes", "out_of_plane")
+DEFAULT_TOLERANCE = 0.02
+
+
+@dataclass(frozen=True)
+class EffectsSpec:
+    """What a scene asks for: ``all``, ``auto`` or ``list`` (then ``names`` are the included effects)."""
+
+    mode: str = "all"
+    names: tuple = EFFECTS
+    tolerance: float = DEFAULT_TOLERANCE
+
+
+def parse_effects(value, tolerance) -> EffectsSpec:
+    """The scene keys ``effects`` (all | auto | list of names) and ``effects_tolerance``."""
+    tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
+    if value is None or value == "all":
+        return EffectsSpec("all", EFFECTS, tol)
+    if value == "auto":
+        return EffectsSpec("auto", EFFECTS, tol)
+    if isinstance(value, str) and value in EFFECTS:
+        value = [value]
+    if not isinstance(value, (list, tuple)):
+        raise SceneError(f"effects: must be all, auto or a list of effect names ({', '.join(EFFECTS)}), "
+                         f"got {_show(value)}")
+    for i, v in enumerate(value):
+        if v not in EFFECTS:
+            raise SceneError(f"effects[{i}]: must be one of {', '.join(EFFECTS)}, got {_show(v)}")
+    if len(set(value)) != len(value):
+        raise SceneError(f"effects: repeated entries, got {list(value)}")
+    return EffectsSpec("list", tuple(e for e in EFFECTS if e in value), tol)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One effect's fate: ``kept``, ``dropped`` or ``absent`` (no such terms in this scene)."""
+
+    effect: str
+    status: str
+    reason: str
+    estimate: float | None = None     # the nondimensional group auto compared with the tolerance
+
+    def to_dict(self) -> dict:
+        d = {"status": self.status, "reason": self.reason}
+        if self.estimate is not None:
+            d["estimate"] = self.estimate if math.isfinite(self.estimate) else "unbounded"
+        return d
+
+
+@dataclass(frozen=True)
+class EffectReport:
+    mode: str
+    tolerance: float
+    decisions: tuple
+    dropped_modes: tuple = ()      # indices (0-based) of the source body's modes removed
+
+    def status(self, effect: str) -> str:
+        return next(d.status for d in self.decisions if d.effect == effect)
+
+    def off(self, effect: str) -> bool:
+        return self.status(effect) == "dropped"
+
+    @property
+    def kept(self) -> tuple:
+        return tuple(d.effect for d in self.decisions if d.status == "kept")
+
+    @property
+    def dropped(self) -> tuple:
+        return tuple(d.effect for d in self.decisions if d.status == "dropped")
+
+    @property
+    def equation_drop(self) -> frozenset:
+        return frozenset(e for e in EQUATION_EFFECTS if self.off(e))
+
+    def to_dict(self) -> dict:
+        return {"mode": self.mode, "tolerance": self.tolerance, "kept": list(self.kept),
+                "dropped": list(self.dropped),
+                "absent": [d.effect for d in self.decisions if d.status == "absent"],
+                "effects": {d.effect: d.to_dict() for d in self.decisions},
+                "dropped_modes": [i + 1 for i in self.dropped_modes]}
+
+    def lines(self) -> list[str]:
+        """One line per effect, for people."""
+        out = []
+        for d in self.decisions:
+            est = "" if d.estimate is None else (f" [estimate {d.estimate:.3g}]" if math.isfinite(d.estimate)
+                                                 else " [estimate unbounded]")
+            out.append(f"{d.effect:22s} {d.status:8s} {d.reason}{est}")
+        return out
+
+
+# ---------------------------------------------------------------------------
+# classification of modes
+# ---------------------------------------------------------------------------
+def mode_classes(body, source_type: str) -> dict:
+    """Indices of axial modes (beam modes along x only) and out-of-plane modes (z only)."""
+    m = np.abs(np.asarray(body.modes))
+    if not m.size:
+        return {"axial": (), "out_of_plane": (), "in_plane_mixed": False}
+    scale = max(m.max(), 1e-300)
+    comp = m.max(axis=1) / scale        # (n, 3): largest component per direction
+    tiny = comp <= 1e-12
+    axial = tuple(int(i) for i in np.flatnonzero(tiny[:, 1] & tiny[:, 2])) if source_type == "beam" else ()
+    oop = tuple(int(i) for i in np.flatnonzero(tiny[:, 0] & tiny[:, 1]))
+    mixed = bool(np.any(~tiny[:, 2] & ~(tiny[:, 0] & tiny[:, 1])))
+    return {"axial": axial, "out_of_plane": oop, "in_plane_mixed": mixed}
+
+
+def select_modes(body, keep):
+    """The body with only the modes ``keep`` (indices, in order)."""
+    keep = list(keep)
+    pts = {k: replace(p, modes=p.modes[keep], rotations=p.rotations[keep]) for k, p in body.points.items()}
+    so = None if body.second_order is None else body.second_order[np.ix_(keep, keep)]
+    return body.with_(modes=body.modes[keep], stiffness=body.stiffness[np.ix_(keep, keep)],
+                      modal_mass=None if body.modal_mass is None else body.modal_mass[np.ix_(keep, keep)],
+                      points=pts, second_order=so,
+                      frequencies_hz=None if body.frequencies_hz is None else np.asarray(body.frequencies_hz)[keep])
+
+
+def effective_scene(scene, report: EffectReport, n_source_modes: int):
+    """The scene with the dropped forcing effects and modes taken out (what the model is built from)."""
+    changes = {}
+    body = scene.body
+    if report.off("gravity"):
+        changes["gravity"] = (0.0, 0.0, 0.0)
+    if report.off("damping"):
+        body = replace(body, damping_ratio=0.0)
+    if report.dropped_modes:
+        keep = [i for i in range(n_source_modes) if i not in report.dropped_modes]
+        ini = scene.initial
+
+        def pick(vals, key):
+            for i in report.dropped_modes:
+                if i < len(vals) and vals[i]:
+                    raise SceneError(f"initial.{key}[{i}]: mode {i + 1} is dropped by effects, so its initial "
+                                     f"value must be 0, got {vals[i]}")
+            full = list(vals) + [0.0] * (n_source_modes - len(vals))
+            out = [full[i] for i in keep]
+            while out and out[-1] == 0.0:
+                out.pop()
+            return tuple(out)
+        changes["initial"] = replace(ini, modes=pick(ini.modes, "modes"), mode_rates=pick(ini.mode_rates, "mode_rates"))
+        outs = []
+        for o in scene.outputs:
+            if o.kind == "modal":
+                if o.mode - 1 in report.dropped_modes:
+                    raise SceneError(f"outputs.{o.name}.mode: mode {o.mode} is dropped by effects")
+                o = replace(o, mode=keep.index(o.mode - 1) + 1)
+            outs.append(o)
+        changes["outputs"] = tuple(outs)
+    if body is not scene.body:
+        changes["bodies"] = (body,) + tuple(scene.bodies[1:])
+    return replace(scene, **changes) if changes else scene
