@@ -53,12 +53,16 @@ def build_once(n: int, assembly: str):
         p = parameter_vector(prep, model.layout)
         x = initial_x(prep.scene, model.layout)
         z = model.consistent_z(0.0, x, p)
-        dae = model.function("dae")
-        k = 200
-        tic = time.perf_counter()
-        for _ in range(k):
-            dae(0.0, x, z, p, np.zeros(0))
-        per_eval = (time.perf_counter() - tic) / k   # includes the ~20 us Python call
+        k = 2000   # evaluations in one mapped call: the compiled cost, no Python per evaluation
+        dae = model.function("dae").map(k)
+        args = (np.zeros((1, k)), np.tile(x[:, None], k), np.tile(z[:, None], k), np.tile(p[:, None], k),
+                np.zeros((0, k)))
+        times = []
+        for _ in range(5):
+            tic = time.perf_counter()
+            dae(*args)
+            times.append((time.perf_counter() - tic) / k)
+        per_eval = statistics.median(times)
         return wall, c_bytes, per_eval, b.manifest.get("jacobians")
 
 

@@ -24,8 +24,8 @@ import numpy as np
 from . import expr as ex
 from .lower import Lowering
 from .validate import SceneError
-from .model import (CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, body_loads, common_output,
-                    equation_functions, output_function, point_params)
+from .model import (CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, bind_state, body_loads,
+                    common_output, equation_functions, output_function, point_params)
 
 @dataclass(frozen=True)
 class BodyModel:
@@ -61,19 +61,21 @@ def points_needed(scene) -> dict:
     return {k: sorted(v) for k, v in need.items()}
 
 
+def _point_names(body: str, pt: str, n: int) -> list:
+    """Parameter names of a material point: position r, then mode displacements U and rotations Th."""
+    return ([f"{body}.{pt}.r_{a}" for a in "xyz"] + [f"{body}.{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
+            + [f"{body}.{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"])
+
+
 def parameter_layout(scene, bodies: list[BodyModel]) -> tuple:
     names = []
     pts = points_needed(scene)
     for bm in bodies:
         pre = f"{bm.spec.name}."
         n = bm.equations.structure.n_modes
-        names += [pre + nm for nm, _ in bm.equations.params]
+        names += [pre + nm for nm in _body_locals(bm)]
         for pt in pts[bm.spec.name]:
-            names += [f"{pre}{pt}.r_{a}" for a in "xyz"]
-            names += [f"{pre}{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
-            names += [f"{pre}{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"]
-        if bm.spec.damping_ratio > 0:
-            names += [f"{pre}C_{i+1}_{j+1}" for i in range(n) for j in range(n)]
+            names += _point_names(bm.spec.name, pt, n)
     names += [f"param.{k}" for k in scene.parameters]
     if any(scene.gravity):
         names += ["g_x", "g_y", "g_z"]
@@ -195,12 +197,7 @@ def _body_function(key, bm, scene, p_names):
     w, e, ed = ca.SX.sym("w", 6), ca.SX.sym("eta", n), ca.SX.sym("etadot", n)
     R, A = ca.SX.sym("R", 3), ca.SX.sym("A", 3, 3)
     env = {s_: P[pre + nm] for nm, s_ in eqs.params}
-    for s_, val in zip(list(eqs.v) + list(eqs.omega), ca.vertsplit(w)):
-        env[s_] = val
-    for s_, val in zip(eqs.eta, ca.vertsplit(e)):
-        env[s_] = val
-    for s_, val in zip(eqs.etadot, ca.vertsplit(ed)):
-        env[s_] = val
+    bind_state(env, eqs, w, e, ed)
     low = Lowering(env)
     body_loads(low, eqs, A, g if any(scene.gravity) else None, [ld for ld in scene.loads if ld.body == b.name],
                lambda pt: point_params(P, pre, pt, n), e, pvals, planar)
@@ -296,8 +293,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         return p[[pidx[nm] for nm in names]] if names else ca.MX(0, 1)
 
     def point_vec(body, pt, n):
-        return pslice([f"{body}.{pt}.r_{a}" for a in "xyz"] + [f"{body}.{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
-                      + [f"{body}.{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"])
+        return pslice(_point_names(body, pt, n))
 
     nmodes = {bm.spec.name: bm.equations.structure.n_modes for bm in bodies}
     state = {"ground": (ca.MX.zeros(3), ca.MX.eye(3), ca.MX.zeros(6), ca.MX.zeros(6), ca.MX(0, 1), ca.MX(0, 1),

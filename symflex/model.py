@@ -100,6 +100,13 @@ def parameter_layout(scene: Scene, free_entries: list[str], n: int) -> tuple:
     return tuple(names)
 
 
+def bind_state(env: dict, eqs: BodyEquations, w6, eta, etad) -> None:
+    """Bind the equations' velocity (v, omega), modal coordinate and rate symbols to CasADi values."""
+    for syms, vals in ((list(eqs.v) + list(eqs.omega), w6), (eqs.eta, eta), (eqs.etadot, etad)):
+        for s, val in zip(syms, ca.vertsplit(vals)):
+            env[s] = val
+
+
 def point_params(P: dict, prefix: str, pt: str, n: int):
     """A material point's position r, mode displacements U (3 x n) and rotations Th (3 x n) from the parameters."""
     r = ca.vertcat(*[P[f"{prefix}{pt}.r_{a}"] for a in "xyz"])
@@ -377,13 +384,7 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene, probe=None) -> Casa
             acc_r = acc_r3
     x = ca.vertcat(q, w)
 
-    # values of the sympy symbols
-    for s, val in zip(list(eqs.v) + list(eqs.omega), ca.vertsplit(ca.vertcat(v3, om3))):
-        env[s] = val
-    for s, val in zip(eqs.eta, ca.vertsplit(eta)):
-        env[s] = val
-    for s, val in zip(eqs.etadot, ca.vertsplit(etad)):
-        env[s] = val
+    bind_state(env, eqs, ca.vertcat(v3, om3), eta, etad)
 
     # loads in body components
     low = Lowering(env)
