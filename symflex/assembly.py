@@ -172,7 +172,7 @@ def _body_locals(bm) -> list:
     """The names of a body's own parameter entries (invariants, damping), without its prefix."""
     n = bm.equations.structure.n_modes
     names = [nm for nm, _ in bm.equations.params]
-    if bm.spec.damping_ratio > 0:
+    if bm.spec.damped:
         names += [f"C_{i+1}_{j+1}" for i in range(n) for j in range(n)]
     return names
 
@@ -202,7 +202,7 @@ def _body_function(key, bm, scene, p_names):
     body_loads(low, eqs, A, g if any(scene.gravity) else None, [ld for ld in scene.loads if ld.body == b.name],
                lambda pt: point_params(P, pre, pt, n), e, pvals, planar)
     Mb, fb = low(eqs.mass_matrix), low(eqs.forcing)
-    if b.damping_ratio > 0:
+    if b.damped:
         C = ca.reshape(ca.vertcat(*[P[f"{pre}C_{i+1}_{j+1}"] for i in range(n) for j in range(n)]), n, n).T
         nr = Mb.shape[0] - n
         fb[nr:] = fb[nr:] - C @ ed
@@ -333,7 +333,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
             J6 = X @ J6p + L @ Jl
         Je = ca.MX(_select(range(n), d["eta_u"], ncol))
         state[b.name] = (R, A, w, g, eta, etad, J6, Je)
-        bkey = (id(bm.equations), b.damping_ratio > 0, b.name if any(ld.body == b.name for ld in scene.loads) else "")
+        bkey = (id(bm.equations), b.damped, b.name if any(ld.body == b.name for ld in scene.loads) else "")
         if bkey not in body_cache:
             body_cache[bkey] = _body_function(len(body_cache), bm, scene, p_names)
         pb = pslice([f"{b.name}.{nm}" for nm in _body_locals(bm)])

@@ -219,8 +219,8 @@ def resolve(scene, spec_body, body, inv, inv_linear) -> EffectReport:
                                       "and ends clamped-free or pinned-free has them)")
     if not any(scene.gravity):
         ab["gravity"] = "gravity is zero"
-    if spec_body.damping_ratio == 0 or not n:
-        ab["damping"] = "damping_ratio is 0"
+    if not spec_body.damped or not n:
+        ab["damping"] = "damping_ratio and rayleigh are 0"
     if not classes["axial"]:
         ab["axial_modes"] = "no axial modes (beam axial_modes: 0, or not a beam)"
     if planar:
@@ -279,9 +279,11 @@ def _auto(e, c: SimpleNamespace) -> Decision:
         return keep("gravity is given")
     if e == "damping":
         K, w2 = c.K, c.w2
-        zeta = c.spec_body.damping_ratio
-        est = zeta * math.sqrt(float(w2.max())) * c.scene.simulation.t_end
-        return by_estimate(est, "decay over the run zeta * omega_max * t_end")
+        # the largest decay over the run: modal zeta_j = zeta + alpha / (2 omega_j) + beta omega_j / 2
+        alpha, beta = c.spec_body.rayleigh
+        om = np.sqrt(np.maximum(np.asarray(w2, dtype=float), 1e-300))
+        est = float(np.max((c.spec_body.damping_ratio + alpha / (2 * om) + beta * om / 2) * om)) * c.scene.simulation.t_end
+        return by_estimate(est, "decay over the run max_j zeta_j * omega_j * t_end (modal and Rayleigh)")
     if not mb.rotating:
         if e == "gyroscopic":
             if not reactions or fixed_origin or not prescribed:

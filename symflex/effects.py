@@ -154,7 +154,7 @@ def effective_scene(scene, report: EffectReport, n_source_modes: int):
     if report.off("gravity"):
         changes["gravity"] = (0.0, 0.0, 0.0)
     if report.off("damping"):
-        body = replace(body, damping_ratio=0.0)
+        body = replace(body, damping_ratio=0.0, rayleigh=(0.0, 0.0))
     if report.dropped_modes:
         keep = [i for i in range(n_source_modes) if i not in report.dropped_modes]
         ini = scene.initial

@@ -95,7 +95,7 @@ def parameter_layout(scene: Scene, free_entries: list[str], n: int) -> tuple:
     names += [f"param.{k}" for k in scene.parameters]
     if any(scene.gravity):
         names += ["g_x", "g_y", "g_z"]
-    if scene.body.damping_ratio > 0:
+    if scene.body.damped:
         names += [f"C_{i+1}_{j+1}" for i in range(n) for j in range(n)]
     return tuple(names)
 
@@ -401,7 +401,7 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene, probe=None) -> Casa
 
     M_full = low(eqs.mass_matrix)
     f_full = low(eqs.forcing)
-    if scene.body.damping_ratio > 0:
+    if scene.body.damped:
         C = ca.reshape(ca.vertcat(*[P[f"C_{i+1}_{j+1}"] for i in range(n) for j in range(n)]), n, n).T
         f_full[nr:] = f_full[nr:] - C @ etad
 

@@ -127,9 +127,9 @@ def content_digest(scene: Scene, structures, opt_level: str | None = None) -> st
     key = {
         "symflex": __version__, "casadi": ca.__version__, "templates": template_digest(), "code": code,
         "structure": [st.key() for st in structures], "kind": model_kind(scene), "motion": repr(scene.motion),
-        "bodies": [repr((b.name, b.joint, b.damping_ratio > 0)) for b in scene.bodies],
+        "bodies": [repr((b.name, b.joint, b.damped)) for b in scene.bodies],
         "loads": repr(scene.loads), "outputs": repr(scene.outputs), "parameters": list(scene.parameters),
-        "gravity": bool(any(scene.gravity)), "damping": scene.body.damping_ratio > 0,
+        "gravity": bool(any(scene.gravity)), "damping": scene.body.damped,
         "points": repr(points_needed(scene)) if scene.jointed else point_names(scene),
         "opt": opt_level or scene.opt_level, "name": scene.name, "jacobian": scene.jacobian,
         "loops": repr(scene.loops), "assembly": scene.assembly,
@@ -193,9 +193,12 @@ def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
     structure = Structure(inv.n_modes, spec.frame, scene.planar, zero_pattern(inv), tuple(caxes),
                           inv.second_order, drop=drop)
     damping = None
-    if spec.damping_ratio > 0 and inv.n_modes:
+    if spec.damped and inv.n_modes:
         from .model import modal_damping
-        damping = modal_damping(inv.Me, inv.K, spec.damping_ratio)
+        alpha, beta = spec.rayleigh
+        damping = alpha * inv.Me + beta * inv.K
+        if spec.damping_ratio > 0:
+            damping = damping + modal_damping(inv.Me, inv.K, spec.damping_ratio)
     return BodyPart(spec, body_t, inv, structure, numeric_entries(inv), damping), report
 
 
@@ -212,7 +215,7 @@ def prepare(scene: Scene) -> Prepared:
         eff = effective_scene(scene, report, n_source)
         if eff is not scene:   # gravity, damping or modes dropped: the model is built from the effective scene
             scene = eff
-            part = replace(part, spec=scene.body, damping=None if scene.body.damping_ratio == 0 else part.damping)
+            part = replace(part, spec=scene.body, damping=part.damping if scene.body.damped else None)
         parts = (part,)
     part = parts[0]
     if scene.jointed:

@@ -105,6 +105,11 @@ class BodySpec:
     joint: Joint | None = None
     initial_modes: tuple = ()
     initial_mode_rates: tuple = ()
+    rayleigh: tuple = (0.0, 0.0)   # (alpha 1/s, beta s): C = alpha Me + beta K in modal coordinates
+
+    @property
+    def damped(self) -> bool:
+        return self.damping_ratio > 0 or any(c > 0 for c in self.rayleigh)
 
 
 @dataclass(frozen=True)
@@ -520,6 +525,10 @@ def _body(r: Reader, directory: Path, names=()) -> BodySpec:
                 raise SceneError(f"{pts.path}.{k}: point names must be identifiers, got {k!r}")
     frame = r.string("frame", "attached", choices=FRAMES)
     damping = r.number("damping_ratio", 0.0, min=0, max=10)
+    rayleigh = tuple(r.vector("rayleigh", [0.0, 0.0], length=2))
+    for i, c in enumerate(rayleigh):
+        if c < 0:
+            raise SceneError(f"{r.path}.rayleigh[{i}]: must be >= 0 ([alpha 1/s, beta s]), got {c}")
     if frame == "free_modes" and (kind == "beam" and src["ends"] != "free-free"
                                   or kind == "lumped" and src["clamps"] or kind == "fe" and src["clamped_nodes"]):
         raise SceneError(f"{r.path}.frame: free_modes needs a free body (beam ends free-free, no clamps), got "
@@ -528,7 +537,7 @@ def _body(r: Reader, directory: Path, names=()) -> BodySpec:
     modes0 = tuple(check_number(x, f"{r.path}.initial_modes[{i}]") for i, x in enumerate(r.seq("initial_modes", [])))
     rates0 = tuple(check_number(x, f"{r.path}.initial_mode_rates[{i}]")
                    for i, x in enumerate(r.seq("initial_mode_rates", [])))
-    return BodySpec(name, kind, src, frame, damping, joint, modes0, rates0)
+    return BodySpec(name, kind, src, frame, damping, joint, modes0, rates0, rayleigh)
 
 
 def _planes(s: Reader) -> list[str]:

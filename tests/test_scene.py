@@ -416,7 +416,7 @@ def test_docs_mention_every_key():
                "build optimization jacobian parameters bodies name joint parent at drive q0 u0 initial_modes "
                "initial_mode_rates geometric_stiffening tip_mass tip_inertia analysis sweep frequencies frequency_scale com inertia "
                "loops loop_stabilization hold omega0 spherical revolute prismatic assembly inline composed "
-               "effects effects_tolerance".split())
+               "effects effects_tolerance rayleigh".split())
     from symflex.effects import EFFECTS
     words += list(EFFECTS)
     for w in words:
