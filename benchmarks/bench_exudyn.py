@@ -1,0 +1,344 @@
+"""Spin-up beam against Exudyn, side by side: ANCF cable (nonlinear) and ObjectFFRFreducedOrder (linear FFRF).
+
+    python benchmarks/bench_exudyn.py [--repeats 5] [--full] [--plot docs/img/work_precision.png]
+
+Exudyn is optional (``pip install -e '.[peers]'``); without it this prints a
+note and exits 0.
+
+The scene is examples/spin_up_beam.yaml (Kane, Ryan & Banerjee: L = 8 m,
+hub radius 0, Omega(t) ramped to 4 rad/s in 15 s, 20 s). Output: the tip
+deflection in the hub frame on the scene's grid (401 points, every 50 ms).
+
+* Reference: tests/spinup_reference.py, an independent geometrically exact
+  rigid-segment model (80 segments, Richardson-extrapolated with 40).
+* Exudyn ANCF: ObjectANCFCable2D elements (extensible, geometrically exact,
+  EA and EI of the beam) on a straight line; the clamp prescribes the first
+  node's position (0) and slope (cos theta, sin theta) with four
+  CoordinateConstraints, the slope offsets given as Exudyn symbolic user
+  functions (evaluated in C++; Python user functions if unavailable);
+  generalized-alpha (spectral radius 0.9), fixed step, Newton absolute
+  tolerance 1e-6 (the default 1e-10 stalls on round-off from the axial
+  stiffness). Swept over elements and steps.
+* Exudyn FFRF: ObjectFFRFreducedOrder with the same 4 clamped-free
+  Euler-Bernoulli modes as symflex (sampled at 81 nodes with lumped masses;
+  reduced stiffness diag(omega_i^2 m_i)), reference frame at the clamp, its
+  z rotation prescribed: a linear floating-frame model without geometric
+  stiffening, which diverges once the hub passes the first bending frequency;
+  the table shows the growth, next to symflex's unstiffened scene.
+* symflex: the scene's compiled model at several integrators; time = the
+  integrator call (``stats['wall_time_s']``), and also the whole
+  ``simulate_scene`` call (integrator construction included).
+
+Exudyn time = wall time of ``SolveDynamic`` (its initialisation included,
+``Assemble`` not). Times are medians over --repeats runs. Error = max over
+the grid of |tip - tip_ref| in metres. "Speed-up at the same accuracy":
+for a tip error level, the cheapest ANCF run meeting it over the cheapest
+symflex run meeting it.
+"""
+
+import argparse
+import math
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+SCENE = ROOT / "examples" / "spin_up_beam.yaml"
+SCENE_UNSTIFFENED = ROOT / "examples" / "spin_up_beam_unstiffened.yaml"
+L, E, RHO, AREA, INERTIA = 8.0, 6.8952e10, 2766.67, 7.2968e-5, 8.2189e-9
+TS, OS = 15.0, 4.0
+T_END, N_OUT = 20.0, 401
+BETA_L = (1.8751040687119611, 4.6940911329741745, 7.8547574382376126, 10.995540734875467)
+SYMFLEX_CASES = (("rk", 2), ("rk", 4), ("adams", 1e-4), ("adams", 1e-6), ("idas", 1e-6), ("idas", 1e-8))
+LEVELS = (1e-2, 3e-3, 1e-3, 1e-4)
+
+
+def theta(t):
+    """Hub angle: Omega(t) = Os/Ts (t - Ts/(2 pi) sin(2 pi t/Ts)) up to Ts, Os after."""
+    if t <= TS:
+        return OS / TS * (t * t / 2 + (TS / (2 * math.pi)) ** 2 * (math.cos(2 * math.pi * t / TS) - 1))
+    return OS * (t - TS / 2)
+
+
+def clamped_free_modes(x, n):
+    """The first n clamped-free Euler-Bernoulli mode shapes at x (tip value 2)."""
+    out = []
+    for bl in BETA_L[:n]:
+        b = bl / L
+        s = (math.cosh(bl) + math.cos(bl)) / (math.sinh(bl) + math.sin(bl))
+        out.append(np.cosh(b * x) - np.cos(b * x) - s * (np.sinh(b * x) - np.sin(b * x)))
+    return np.array(out)
+
+
+# ----------------------------------------------------------------------------- Exudyn models
+def _settings(exu, steps, sparse=False):
+    ss = exu.SimulationSettings()
+    ti = ss.timeIntegration
+    ti.numberOfSteps, ti.endTime, ti.verboseMode = steps, T_END, 0
+    ti.newton.absoluteTolerance = 1e-6
+    ti.generalizedAlpha.spectralRadius = 0.9
+    ss.solutionSettings.writeSolutionToFile = False
+    ss.solutionSettings.sensorsWritePeriod = T_END / (N_OUT - 1)
+    if sparse:
+        ss.linearSolverType = exu.LinearSolverType.EigenSparse
+    return ss
+
+
+def _offset_functions(exu, mbs):
+    """(make(kind, item) -> user function or None): offsets cos(theta) - 1 and sin(theta) of the clamp slope."""
+    try:
+        from exudyn.utilities import CreateSymbolicUserFunction
+        esym = exu.symbolic
+
+        def th(t):
+            a = OS / TS * (t * t / 2 + (TS / (2 * math.pi)) ** 2 * (esym.cos(2 * math.pi * t / TS) - 1))
+            return esym.IfThenElse(t <= TS, a, OS * (t - TS / 2))
+
+        fns = {"cos": lambda mbs, t, item, off: esym.cos(th(t)) - 1.0,
+               "sin": lambda mbs, t, item, off: esym.sin(th(t)),
+               "angle": lambda mbs, t, item, off: th(t)}
+
+        def make(kind, item):
+            return CreateSymbolicUserFunction(mbs, fns[kind], "offsetUserFunction", item)
+        return make, "symbolic (C++)"
+    except (ImportError, AttributeError):
+        py = {"cos": lambda mbs, t, item, off: math.cos(theta(t)) - 1.0,
+              "sin": lambda mbs, t, item, off: math.sin(theta(t)),
+              "angle": lambda mbs, t, item, off: theta(t)}
+        return (lambda kind, item: py[kind]), "Python"
+
+
+def _prescribe(exu, mbs, node, coords, kinds):
+    """CoordinateConstraints on ``coords`` of ``node`` against ground; kinds[i]: None (0) or an offset kind."""
+    from exudyn.itemInterface import CoordinateConstraint, MarkerNodeCoordinate, NodePointGround
+    ground = mbs.AddNode(NodePointGround(referenceCoordinates=[0, 0, 0]))
+    mg = mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
+    make, how = _offset_functions(exu, mbs)
+    keep = []
+    for c, kind in zip(coords, kinds):
+        m = mbs.AddMarker(MarkerNodeCoordinate(nodeNumber=node, coordinate=c))
+        co = mbs.AddObject(CoordinateConstraint(markerNumbers=[mg, m]))
+        if kind is not None:
+            uf = make(kind, co)
+            mbs.SetObjectParameter(co, "offsetUserFunction", uf)
+            keep.append(uf)          # symbolic functions must outlive the simulation
+    return keep, how
+
+
+def ancf_model(exu, n_el):
+    from exudyn.itemInterface import NodePoint2DSlope1, ObjectANCFCable2D, SensorNode
+    SC = exu.SystemContainer()
+    mbs = SC.AddSystem()
+    nodes = [mbs.AddNode(NodePoint2DSlope1(referenceCoordinates=[L * i / n_el, 0, 1, 0])) for i in range(n_el + 1)]
+    for a, b in zip(nodes, nodes[1:]):
+        mbs.AddObject(ObjectANCFCable2D(length=L / n_el, massPerLength=RHO * AREA, bendingStiffness=E * INERTIA,
+                                        axialStiffness=E * AREA, nodeNumbers=[a, b]))
+    keep, how = _prescribe(exu, mbs, nodes[0], range(4), (None, None, "cos", "sin"))
+    sensor = mbs.AddSensor(SensorNode(nodeNumber=nodes[-1], storeInternal=True, writeToFile=False,
+                                      outputVariableType=exu.OutputVariableType.Position))
+    mbs.Assemble()
+
+    def tip(d):
+        th = np.array([theta(t) for t in d[:, 0]])
+        return -np.sin(th) * d[:, 1] + np.cos(th) * d[:, 2]        # hub-frame transverse tip position
+    return (SC, mbs, keep), sensor, tip, how
+
+
+def ffrf_model(exu, n_modes=4, n_nodes=81):
+    import scipy.sparse as sps
+    from exudyn.FEM import FEMinterface, ObjectFFRFreducedOrderInterface
+    from exudyn.itemInterface import SensorNode
+    x = np.linspace(0, L, n_nodes)
+    w = np.full(n_nodes, L / (n_nodes - 1))
+    w[[0, -1]] /= 2
+    fem = FEMinterface()
+    fem.nodes = {"Position": np.column_stack([x, 0 * x, 0 * x])}
+    fem.massMatrix = sps.diags(np.repeat(RHO * AREA * w, 3)).tocsr()
+    fem.stiffnessMatrix = sps.csr_matrix((3 * n_nodes, 3 * n_nodes))   # replaced by the reduced one below
+    phi = clamped_free_modes(x, n_modes)
+    basis = np.zeros((3 * n_nodes, n_modes))
+    basis[1::3, :] = phi.T
+    fem.modeBasis = {"matrix": basis, "type": "NormalModes"}
+    cms = ObjectFFRFreducedOrderInterface(fem, rigidBodyNodeType="NodeType.RotationRxyz")
+    omega = np.array(BETA_L[:n_modes]) ** 2 * math.sqrt(E * INERTIA / (RHO * AREA * L ** 4))
+    cms.stiffnessMatrixReduced = np.diag(omega ** 2 * np.diag(cms.massMatrixReduced))
+    SC = exu.SystemContainer()
+    mbs = SC.AddSystem()
+    obj = cms.AddObjectFFRFreducedOrder(mbs)
+    keep, how = _prescribe(exu, mbs, obj["nRigidBody"], range(6), (None,) * 5 + ("angle",))
+    sensor = mbs.AddSensor(SensorNode(nodeNumber=obj["nGenericODE2"], storeInternal=True, writeToFile=False,
+                                      outputVariableType=exu.OutputVariableType.Coordinates))
+    mbs.Assemble()
+    phi_tip = clamped_free_modes(np.array([L]), n_modes)[:, 0]
+    return (SC, mbs, keep, cms), sensor, (lambda d: d[:, 1:] @ phi_tip), how
+
+
+def exudyn_run(exu, make, steps, grid, repeats, sparse=False):
+    """Median SolveDynamic time over repeats; the tip history on grid (NaN after a failure) and status."""
+    times, tip, status = [], None, "ok"
+    for _ in range(repeats):
+        hold, sensor, tipf, _ = make()
+        mbs = hold[1]
+        tic = time.perf_counter()
+        try:
+            mbs.SolveDynamic(_settings(exu, steps, sparse))
+        except Exception as e:   # Exudyn raises its SolverError (or RuntimeError) when Newton gives up
+            status = f"failed: {type(e).__name__}"
+        times.append(time.perf_counter() - tic)
+        d = np.asarray(mbs.GetSensorStoredData(sensor))
+        y = tipf(d) if len(d) else np.zeros(0)
+        tip = np.full(len(grid), np.nan)
+        k = min(len(y), len(grid))
+        tip[:k] = y[:k]
+        if status != "ok":
+            break
+    return statistics.median(times), tip, status
+
+
+# ----------------------------------------------------------------------------- symflex
+def symflex_runs(repeats):
+    from symflex.pipeline import build, prepare
+    from symflex.run import simulate_scene
+    from symflex.scene import load_scene
+    from symflex.simulate import Options
+    prep = prepare(load_scene(SCENE))
+    b = build(prep)
+    rows = []
+    for meth, a in SYMFLEX_CASES:
+        opt = Options("rk", rk_steps=a) if meth == "rk" else Options(meth, a, a * 1e-2)
+        ti, tc = [], []
+        for _ in range(repeats):
+            tic = time.perf_counter()
+            r = simulate_scene(prep, b, opt)
+            tc.append(time.perf_counter() - tic)
+            ti.append(r.stats["wall_time_s"])
+        label = f"rk4, {a} steps/output" if meth == "rk" else f"{meth}, rtol {a:g}"
+        rows.append((label, statistics.median(ti), statistics.median(tc), r.output("tip_deflection")))
+    pu = prepare(load_scene(SCENE_UNSTIFFENED))
+    unstiff = simulate_scene(pu, build(pu), Options("idas", 1e-8, 1e-10)).output("tip_deflection")
+    return rows, unstiff, r.t
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--full", action="store_true", help="also 32 elements and 8000 steps")
+    ap.add_argument("--plot", type=Path, default=None, help="write the work-precision plot (PNG) here")
+    args = ap.parse_args()
+    try:
+        import exudyn as exu
+    except ImportError:
+        print("bench_exudyn: skipped, Exudyn is not installed (pip install exudyn, or pip install -e '.[peers]')")
+        return 0
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import spinup_reference as sr
+
+    grid = np.linspace(0.0, T_END, N_OUT)
+    tic = time.perf_counter()
+    ref = sr.tip_deflection(grid, n_segments=80, extrapolate=True)
+    t_ref = time.perf_counter() - tic
+    print(f"Spin-up beam (4 modes, stiffened, 20 s, {N_OUT} outputs); Exudyn {exu.GetVersionString()}; "
+          f"medians of {args.repeats} repeats")
+    print(f"reference: rigid-segment model (tests/spinup_reference.py, N = 80 extrapolated with N = 40; "
+          f"{t_ref:.1f} s), max |tip| = {np.abs(ref).max():.4f} m")
+
+    # symflex
+    rows, unstiff, t_grid = symflex_runs(args.repeats)
+    assert np.allclose(t_grid, grid)
+    sym = [(label, ti, tc, float(np.abs(y - ref).max())) for label, ti, tc, y in rows]
+
+    # Exudyn ANCF
+    els = (4, 8, 16, 32) if args.full else (4, 8, 16)
+    steps_list = (1000, 2000, 4000, 8000) if args.full else (1000, 2000, 4000)
+    ancf, how = [], None
+    for ne in els:
+        for steps in steps_list:
+            def make(ne=ne):
+                return ancf_model(exu, ne)
+            how = make()[3]
+            t, tip, status = exudyn_run(exu, make, steps, grid, args.repeats, sparse=ne >= 16)
+            err = float(np.abs(tip - ref).max()) if status == "ok" else float("nan")
+            ancf.append((ne, steps, t, err, status))
+            print(f"  ANCF {ne:3d} elements {steps:5d} steps: {t:7.3f} s, tip error {err:.3g} m {status}",
+                  file=sys.stderr, flush=True)
+
+    print()
+    print(f"{'model':44s} {'time [ms]':>10s} {'call [ms]':>10s} {'tip err [m]':>12s}")
+    for label, ti, tc, err in sym:
+        print(f"{'symflex ' + label:44s} {ti * 1e3:10.2f} {tc * 1e3:10.2f} {err:12.2e}")
+    for ne, steps, t, err, status in ancf:
+        label = f"Exudyn ANCF {ne} el., {steps} steps (h {T_END / steps * 1e3:g} ms)"
+        print(f"{label:44s} {t * 1e3:10.1f} {'':>10s} {err:12.2e}" + ("" if status == "ok" else f"  {status}"))
+    best = min((a for a in ancf if a[4] == "ok"), key=lambda a: a[3])
+    print(f"(ANCF slope offsets as {how} user functions; the most accurate ANCF run, {best[0]} elements, "
+          f"{best[1]} steps, is {best[3]:.2e} m from the reference)")
+
+    # the same tip accuracy
+    floor = min(s[3] for s in sym)
+    print()
+    print(f"speed-up at the same tip accuracy (cheapest run meeting the level; symflex's 4-mode model is "
+          f"{floor:.2e} m from the reference at best):")
+    print(f"{'tip err <=':>10s} {'symflex':>28s} {'[ms]':>8s} {'Exudyn ANCF':>22s} {'[ms]':>9s} {'ANCF/symflex':>13s}")
+    for lev in LEVELS + (floor * 1.0001,):
+        s_ok = [s for s in sym if s[3] <= lev]
+        a_ok = [a for a in ancf if a[4] == "ok" and a[3] <= lev]
+        s_best = min(s_ok, key=lambda s: s[1]) if s_ok else None
+        a_best = min(a_ok, key=lambda a: a[2]) if a_ok else None
+        sc = (s_best[0], f"{s_best[1] * 1e3:8.2f}") if s_best else ("not reached", "-".rjust(8))
+        ac = (f"{a_best[0]} el., {a_best[1]} steps", f"{a_best[2] * 1e3:9.1f}") if a_best else \
+            ("not reached", "-".rjust(9))
+        ratio = f"{a_best[2] / s_best[1]:12.0f}x" if s_best and a_best else "-".rjust(13)
+        print(f"{lev:10.2g} {sc[0]:>28s} {sc[1]} {ac[0]:>22s} {ac[1]} {ratio}")
+
+    # Exudyn FFRF (linear, no stiffening) next to symflex with and without stiffening
+    print()
+    t_ff, tip_ff, st_ff = exudyn_run(exu, lambda: ffrf_model(exu), 4000, grid, args.repeats)
+    print(f"Exudyn ObjectFFRFreducedOrder (4 modes, no geometric stiffening), 4000 steps: {t_ff * 1e3:.1f} ms "
+          f"({st_ff}); tip deflection [m]:")
+    print(f"{'t [s]':>6s} {'reference':>11s} {'symflex':>11s} {'symflex unstiff.':>17s} {'Exudyn FFRF':>12s}")
+    y_sym = rows[-1][3]
+    for tt in (2.0, 4.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0):
+        k = int(round(tt / (T_END / (N_OUT - 1))))
+        print(f"{tt:6.1f} {ref[k]:11.4f} {y_sym[k]:11.4f} {unstiff[k]:17.4g} {tip_ff[k]:12.4g}")
+    early = grid <= 4.0
+    print(f"up to t = 4 s, Exudyn FFRF and symflex unstiffened differ by at most "
+          f"{np.nanmax(np.abs(tip_ff[early] - unstiff[early])):.2e} m")
+
+    if args.plot:
+        plot(args.plot, sym, ancf, floor)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def plot(path, sym, ancf, floor):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    ax.loglog([s[1] for s in sym], [s[3] for s in sym], "o", color="C0", label="symflex (4 modes), integration")
+    for s in sym:
+        ax.annotate(s[0], (s[1], s[3]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+    for i, ne in enumerate(sorted({a[0] for a in ancf})):
+        pts = sorted((a[2], a[3]) for a in ancf if a[0] == ne and a[4] == "ok")
+        if pts:
+            ax.loglog(*zip(*pts), "s-", color=f"C{i + 1}", label=f"Exudyn ANCF, {ne} elements")
+    ax.axhline(1e-4, ls="--", color="gray", lw=0.8)
+    ax.axhline(floor, ls=":", color="C0", lw=0.8)
+    ax.set_xlabel("wall time [s] (median)")
+    ax.set_ylabel("max tip deflection error [m]")
+    ax.set_title("Spin-up beam, 20 s: error vs. the rigid-segment reference", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
