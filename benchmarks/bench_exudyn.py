@@ -1,6 +1,6 @@
 """Spin-up beam against Exudyn, side by side: ANCF cable (nonlinear) and ObjectFFRFreducedOrder (linear FFRF).
 
-    python benchmarks/bench_exudyn.py [--repeats 5] [--full] [--plot docs/img/work_precision.png]
+    python benchmarks/bench_exudyn.py [--repeats 5] [--full] [--plot docs/img/work_precision.png] [--no-fast]
 
 Exudyn is optional (``pip install -e '.[peers]'``); without it this prints a
 note and exits 0.
@@ -29,11 +29,13 @@ deflection in the hub frame on the scene's grid (401 points, every 50 ms).
   integrator call (``stats['wall_time_s']``), and also the whole
   ``simulate_scene`` call (integrator construction included).
 
-Exudyn time = wall time of ``SolveDynamic`` (its initialisation included,
-``Assemble`` not). Times are medians over --repeats runs. Error = max over
+Exudyn runs its fast build (``sys.exudynFast = True``: exudynCPPfast, without
+range checks; about 1.5x faster here) unless --no-fast. Exudyn time = wall
+time of ``SolveDynamic`` (its initialisation included, ``Assemble`` not). Times are medians over --repeats runs. Error = max over
 the grid of |tip - tip_ref| in metres. "Speed-up at the same accuracy":
 for a tip error level, the cheapest ANCF run meeting it over the cheapest
-symflex run meeting it.
+symflex run meeting it, against symflex's integrator call and (in
+brackets) its whole ``simulate_scene`` call.
 """
 
 import argparse
@@ -210,6 +212,7 @@ def symflex_runs(repeats):
     from symflex.simulate import Options
     prep = prepare(load_scene(SCENE))
     b = build(prep)
+    own = simulate_scene(prep, b, Options("idas", 1e-11, 1e-13)).output("tip_deflection")   # converged
     rows = []
     for meth, a in SYMFLEX_CASES:
         opt = Options("rk", rk_steps=a) if meth == "rk" else Options(meth, a, a * 1e-2)
@@ -220,7 +223,8 @@ def symflex_runs(repeats):
             tc.append(time.perf_counter() - tic)
             ti.append(r.stats["wall_time_s"])
         label = f"rk4, {a} steps/output" if meth == "rk" else f"{meth}, rtol {a:g}"
-        rows.append((label, statistics.median(ti), statistics.median(tc), r.output("tip_deflection")))
+        y = r.output("tip_deflection")
+        rows.append((label, statistics.median(ti), statistics.median(tc), y, float(np.abs(y - own).max())))
     pu = prepare(load_scene(SCENE_UNSTIFFENED))
     unstiff = simulate_scene(pu, build(pu), Options("idas", 1e-8, 1e-10)).output("tip_deflection")
     return rows, unstiff, r.t
@@ -230,8 +234,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--full", action="store_true", help="also 32 elements and 8000 steps")
+    ap.add_argument("--no-fast", action="store_true", help="Exudyn's standard build instead of exudynCPPfast")
     ap.add_argument("--plot", type=Path, default=None, help="write the work-precision plot (PNG) here")
     args = ap.parse_args()
+    if not args.no_fast:
+        sys.exudynFast = True       # Exudyn's documented switch to its fast module (no range checks)
     try:
         import exudyn as exu
     except ImportError:
@@ -244,19 +251,20 @@ def main():
     tic = time.perf_counter()
     ref = sr.tip_deflection(grid, n_segments=80, extrapolate=True)
     t_ref = time.perf_counter() - tic
-    print(f"Spin-up beam (4 modes, stiffened, 20 s, {N_OUT} outputs); Exudyn {exu.GetVersionString()}; "
-          f"medians of {args.repeats} repeats")
+    build_name = "exudynCPPfast" if "exudyn.exudynCPPfast" in sys.modules else "exudynCPP"
+    print(f"Spin-up beam (4 modes, stiffened, 20 s, {N_OUT} outputs); Exudyn {exu.GetVersionString()} "
+          f"({build_name}); medians of {args.repeats} repeats")
     print(f"reference: rigid-segment model (tests/spinup_reference.py, N = 80 extrapolated with N = 40; "
           f"{t_ref:.1f} s), max |tip| = {np.abs(ref).max():.4f} m")
 
     # symflex
     rows, unstiff, t_grid = symflex_runs(args.repeats)
     assert np.allclose(t_grid, grid)
-    sym = [(label, ti, tc, float(np.abs(y - ref).max())) for label, ti, tc, y in rows]
+    sym = [(label, ti, tc, float(np.abs(y - ref).max()), ie) for label, ti, tc, y, ie in rows]
 
     # Exudyn ANCF
-    els = (4, 8, 16, 32) if args.full else (4, 8, 16)
-    steps_list = (1000, 2000, 4000, 8000) if args.full else (1000, 2000, 4000)
+    els = (4, 6, 8, 12, 16) + ((32,) if args.full else ())
+    steps_list = (1000, 1500, 2000, 3000, 4000) + ((8000,) if args.full else ())
     ancf, how = [], None
     for ne in els:
         for steps in steps_list:
@@ -270,32 +278,44 @@ def main():
                   file=sys.stderr, flush=True)
 
     print()
-    print(f"{'model':44s} {'time [ms]':>10s} {'call [ms]':>10s} {'tip err [m]':>12s}")
-    for label, ti, tc, err in sym:
-        print(f"{'symflex ' + label:44s} {ti * 1e3:10.2f} {tc * 1e3:10.2f} {err:12.2e}")
+    print(f"{'model':44s} {'time [ms]':>10s} {'call [ms]':>10s} {'tip err [m]':>12s} {'integr. err [m]':>16s}")
+    for label, ti, tc, err, ie in sym:
+        print(f"{'symflex ' + label:44s} {ti * 1e3:10.2f} {tc * 1e3:10.2f} {err:12.2e} {ie:16.2e}")
     for ne, steps, t, err, status in ancf:
         label = f"Exudyn ANCF {ne} el., {steps} steps (h {T_END / steps * 1e3:g} ms)"
         print(f"{label:44s} {t * 1e3:10.1f} {'':>10s} {err:12.2e}" + ("" if status == "ok" else f"  {status}"))
     best = min((a for a in ancf if a[4] == "ok"), key=lambda a: a[3])
-    print(f"(ANCF slope offsets as {how} user functions; the most accurate ANCF run, {best[0]} elements, "
-          f"{best[1]} steps, is {best[3]:.2e} m from the reference)")
+    print(f"time: symflex the integrator call, 'call' the whole simulate_scene; Exudyn SolveDynamic. tip err: "
+          f"against the reference; integr. err: against symflex's own IDAS solution at rtol 1e-11 (the "
+          f"integration error alone). ANCF slope offsets as {how} user functions; the most accurate ANCF run "
+          f"({best[0]} elements, {best[1]} steps) is {best[3]:.2e} m from the reference.")
+    fast = [s for s in sym if s[4] <= 1e-4]
+    if fast:
+        f = min(fast, key=lambda s: s[1])
+        print(f"target integration <= 10 ms at integration error <= 1e-4 m: symflex {f[0]}, {f[1] * 1e3:.2f} ms, "
+              f"{f[4]:.1e} m: {'met' if f[1] <= 0.01 else 'NOT met'}")
+    print(f"target tip error <= 1e-4 m against the reference: "
+          f"{'met' if min(s[3] for s in sym) <= 1e-4 else 'NOT met'} by symflex's 4-mode model "
+          f"(best {min(s[3] for s in sym):.2e} m: the model's own error, not the integrator's)")
 
     # the same tip accuracy
     floor = min(s[3] for s in sym)
     print()
     print(f"speed-up at the same tip accuracy (cheapest run meeting the level; symflex's 4-mode model is "
           f"{floor:.2e} m from the reference at best):")
-    print(f"{'tip err <=':>10s} {'symflex':>28s} {'[ms]':>8s} {'Exudyn ANCF':>22s} {'[ms]':>9s} {'ANCF/symflex':>13s}")
+    print(f"{'tip err <=':>10s} {'symflex':>22s} {'[ms]':>6s} {'Exudyn ANCF':>20s} {'[ms]':>7s} "
+          f"{'ANCF/symflex':>18s}")
     for lev in LEVELS + (floor * 1.0001,):
         s_ok = [s for s in sym if s[3] <= lev]
         a_ok = [a for a in ancf if a[4] == "ok" and a[3] <= lev]
         s_best = min(s_ok, key=lambda s: s[1]) if s_ok else None
         a_best = min(a_ok, key=lambda a: a[2]) if a_ok else None
-        sc = (s_best[0], f"{s_best[1] * 1e3:8.2f}") if s_best else ("not reached", "-".rjust(8))
-        ac = (f"{a_best[0]} el., {a_best[1]} steps", f"{a_best[2] * 1e3:9.1f}") if a_best else \
-            ("not reached", "-".rjust(9))
-        ratio = f"{a_best[2] / s_best[1]:12.0f}x" if s_best and a_best else "-".rjust(13)
-        print(f"{lev:10.2g} {sc[0]:>28s} {sc[1]} {ac[0]:>22s} {ac[1]} {ratio}")
+        sc = (s_best[0], f"{s_best[1] * 1e3:6.2f}") if s_best else ("not reached", "-".rjust(6))
+        ac = (f"{a_best[0]} el., {a_best[1]} steps", f"{a_best[2] * 1e3:7.1f}") if a_best else \
+            ("not reached", "-".rjust(7))
+        ratio = (f"{a_best[2] / s_best[1]:.0f}x ({a_best[2] / s_best[2]:.0f}x)" if s_best and a_best
+                 else "-").rjust(18)
+        print(f"{lev:10.2g} {sc[0]:>22s} {sc[1]} {ac[0]:>20s} {ac[1]} {ratio}")
 
     # Exudyn FFRF (linear, no stiffening) next to symflex with and without stiffening
     print()
@@ -321,20 +341,28 @@ def plot(path, sym, ancf, floor):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    ax.loglog([s[1] for s in sym], [s[3] for s in sym], "o", color="C0", label="symflex (4 modes), integration")
-    for s in sym:
-        ax.annotate(s[0], (s[1], s[3]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+    fig, ax = plt.subplots(figsize=(8.6, 4.4))
+    for j, meth in enumerate(("rk4", "adams", "idas")):
+        pts = [s for s in sym if s[0].startswith(meth)]
+        mk = "o^v"[j]
+        ax.loglog([s[1] for s in pts], [s[3] for s in pts], mk, color="C0",
+                  label=f"symflex {meth}: error vs. reference")
+        ax.loglog([s[1] for s in pts], [s[4] for s in pts], mk, mfc="none", color="C0",
+                  label=f"symflex {meth}: integration error only")
     for i, ne in enumerate(sorted({a[0] for a in ancf})):
-        pts = sorted((a[2], a[3]) for a in ancf if a[0] == ne and a[4] == "ok")
+        pts = [(a[2], a[3]) for a in sorted(ancf, key=lambda a: a[1]) if a[0] == ne and a[4] == "ok"]
         if pts:
-            ax.loglog(*zip(*pts), "s-", color=f"C{i + 1}", label=f"Exudyn ANCF, {ne} elements")
+            ax.loglog(*zip(*pts), "s-", ms=4, lw=0.8, color=f"C{i + 1}", label=f"Exudyn ANCF, {ne} elements")
     ax.axhline(1e-4, ls="--", color="gray", lw=0.8)
     ax.axhline(floor, ls=":", color="C0", lw=0.8)
-    ax.set_xlabel("wall time [s] (median)")
+    ax.set_xlabel("wall time [s] (median; symflex: integrator call, Exudyn: SolveDynamic)")
     ax.set_ylabel("max tip deflection error [m]")
-    ax.set_title("Spin-up beam, 20 s: error vs. the rigid-segment reference", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.set_title("Spin-up beam, 20 s: tip error vs. the geometrically exact reference; "
+                 "python benchmarks/bench_exudyn.py", fontsize=8)
+    ax.text(ax.get_xlim()[0] * 1.1, 1.1e-4, "1e-4 m", fontsize=7, color="gray")
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5),
+              title="ANCF, along each line: steps\n" + ", ".join(str(k) for k in sorted({a[1] for a in ancf})),
+              title_fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

@@ -19,7 +19,7 @@ def _load(name):
 
 def test_bench_exudyn_skips_without_exudyn(monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "exudyn", None)       # import exudyn raises ImportError
-    monkeypatch.setattr(sys, "argv", ["bench_exudyn.py"])
+    monkeypatch.setattr(sys, "argv", ["bench_exudyn.py", "--no-fast"])
     assert _load("bench_exudyn").main() == 0
     assert "skipped, Exudyn is not installed" in capsys.readouterr().out
 
