@@ -94,7 +94,8 @@ def _settings(exu, steps, sparse=False):
 
 
 def _offset_functions(exu, mbs):
-    """(make(kind, item) -> user function or None): offsets cos(theta) - 1 and sin(theta) of the clamp slope."""
+    """(make, how): make(kind, item) gives the offset user function of ``kind`` (cos: cos(theta) - 1, sin:
+    sin(theta), angle: theta) for constraint ``item``; how says where it is evaluated."""
     try:
         from exudyn.utilities import CreateSymbolicUserFunction
         esym = exu.symbolic
