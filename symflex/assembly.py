@@ -61,10 +61,32 @@ def points_needed(scene) -> dict:
     return {k: sorted(v) for k, v in need.items()}
 
 
-def _point_names(body: str, pt: str, n: int) -> list:
-    """Parameter names of a material point: position r, then mode displacements U and rotations Th."""
+def _point_names(body: str, pt: str, n: int, second: bool = False) -> list:
+    """Parameter names of a material point: position r, mode displacements U and rotations Th, and
+    (``second``) its second-order displacements w_ij (u = r + U eta + 1/2 eta^T w eta)."""
     return ([f"{body}.{pt}.r_{a}" for a in "xyz"] + [f"{body}.{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
-            + [f"{body}.{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"])
+            + [f"{body}.{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"]
+            + ([f"{body}.{pt}.w{i+1}_{j+1}_{a}" for i in range(n) for j in range(n) for a in "xyz"] if second else []))
+
+
+def _second(bm) -> bool:
+    """Whether the body carries second-order shapes (geometric stiffening) that its joint points follow."""
+    return bool(bm.equations.structure.second_order) and bm.body.second_order is not None
+
+
+def _point_split(pt, n: int, second: bool):
+    """(r, U, Th, u2(eta)) of a point parameter vector laid out as ``_point_names``."""
+    r = pt[:3]
+    U = ca.reshape(pt[3:3 + 3 * n], 3, n)
+    Th = ca.reshape(pt[3 + 3 * n:3 + 6 * n], 3, n)
+
+    def u2(eta):
+        if not second:
+            return 0
+        W = pt[3 + 6 * n:]
+        return 0.5 * sum((eta[i] * eta[j] * W[3 * (n * i + j):3 * (n * i + j) + 3]
+                          for i in range(n) for j in range(n)), ca.SX.zeros(3))
+    return r, U, Th, u2
 
 
 def parameter_layout(scene, bodies: list[BodyModel]) -> tuple:
@@ -75,7 +97,7 @@ def parameter_layout(scene, bodies: list[BodyModel]) -> tuple:
         n = bm.equations.structure.n_modes
         names += [pre + nm for nm in _body_locals(bm)]
         for pt in pts[bm.spec.name]:
-            names += _point_names(bm.spec.name, pt, n)
+            names += _point_names(bm.spec.name, pt, n, _second(bm))
     names += [f"param.{k}" for k in scene.parameters]
     if any(scene.gravity):
         names += ["g_x", "g_y", "g_z"]
@@ -121,14 +143,15 @@ def _coordinates(scene, bodies):
     return x_q, x_u, presc, idx
 
 
-def _kin_step(key, j, n_p: int):
+def _kin_step(key, j, n_p: int, second: bool = False):
     """SX function of one joint's kinematic step, from the parent's pose and body-frame velocities
     w_p = (v_p, omega_p) and their bias derivative g_p (the part of dw_p/dt not due to udot) to the
     child's, with the partial derivatives the recursive Jacobian needs::
 
         (R_p, A_p, w_p, g_p, eta_p, etadot_p, s, sdot, point) -> (R, A, w, g, X = dw/dw_p, L = dw/d(etadot_p, sdot))
 
-    A_rel = D(Th eta_p) Q(s) A0, rho = r + U eta_p (+ D axis s, prismatic);
+    A_rel = D(Th eta_p) Q(s) A0, rho = r + U eta_p (+ 1/2 eta_p^T w eta_p with second-order shapes)
+    (+ D axis s, prismatic);
     v = A_rel^T (v_p + omega_p x rho + rho_dot), omega = A_rel^T omega_p + A0^T (Q^T omega_D + omega_Q).
     """
     ns, nsd = {"revolute": (1, 1), "prismatic": (1, 1), "spherical": (4, 3)}.get(j.type, (0, 0))
@@ -136,11 +159,9 @@ def _kin_step(key, j, n_p: int):
     wp, gp = ca.SX.sym("w_p", 6), ca.SX.sym("g_p", 6)
     ep, edp = ca.SX.sym("eta_p", n_p), ca.SX.sym("etadot_p", n_p)
     s, sd = ca.SX.sym("s", ns), ca.SX.sym("sdot", nsd)
-    pt = ca.SX.sym("point", 3 + 6 * n_p)
-    r = pt[:3]
-    U = ca.reshape(pt[3:3 + 3 * n_p], 3, n_p)
-    Th = ca.reshape(pt[3 + 3 * n_p:], 3, n_p)
-    rho = r + U @ ep
+    pt = ca.SX.sym("point", 3 + 6 * n_p + (3 * n_p * n_p if second else 0))
+    r, U, Th, u2 = _point_split(pt, n_p, second)
+    rho = r + U @ ep + u2(ep)
     if n_p:
         D = _rodrigues_vec(Th @ ep)
         omD = _vee(D.T @ ca.reshape(ca.jacobian(ca.vec(D), ep) @ edp, 3, 3))
@@ -213,18 +234,18 @@ def _body_function(key, bm, scene, p_names):
                        ["t", "w", "eta", "etadot", "R", "A", "pb", "p"], ["M", "f", "T", "U", "energy", "P", "H"])
 
 
-def _loop_function(key, lp, n_a: int, n_b: int, planar: bool):
+def _loop_function(key, lp, n_a: int, n_b: int, planar: bool, second=(False, False)):
     """SX function of one loop joint: (R, A, w, g, eta, etadot, point) of each end -> (phi, phidot,
     G_a = dphidot/d(w_a, etadot_a), G_b, bias = d(phidot)/dt at udot = 0)."""
     ins, ends, rates, wvars, wrates = [], [], [], [], []
-    for tag, n, axis in (("a", n_a, lp.axis_a), ("b", n_b, lp.axis_b)):
+    for tag, n, axis, sec in (("a", n_a, lp.axis_a, second[0]), ("b", n_b, lp.axis_b, second[1])):
         R, A = ca.SX.sym(f"R_{tag}", 3), ca.SX.sym(f"A_{tag}", 3, 3)
         w, g = ca.SX.sym(f"w_{tag}", 6), ca.SX.sym(f"g_{tag}", 6)
         e, ed = ca.SX.sym(f"eta_{tag}", n), ca.SX.sym(f"etadot_{tag}", n)
-        pt = ca.SX.sym(f"point_{tag}", 3 + 6 * n)
-        r, U, Th = pt[:3], ca.reshape(pt[3:3 + 3 * n], 3, n), ca.reshape(pt[3 + 3 * n:], 3, n)
+        pt = ca.SX.sym(f"point_{tag}", 3 + 6 * n + (3 * n * n if sec else 0))
+        r, U, Th, u2 = _point_split(pt, n, sec)
         D = _rodrigues_vec(Th @ e) if n else ca.SX.eye(3)
-        ends.append((R + A @ (r + U @ e), A @ D @ ca.DM(axis), A @ D))
+        ends.append((R + A @ (r + U @ e + u2(e)), A @ D @ ca.DM(axis), A @ D))
         ins += [R, A, w, g, e, ed, pt]
         rates.append((ca.vertcat(R, ca.vec(A), e), ca.vertcat(A @ w[:3], ca.vec(A @ ca.skew(w[3:])), ed)))
         wvars.append(ca.vertcat(w, ed))
@@ -292,8 +313,10 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     def pslice(names):
         return p[[pidx[nm] for nm in names]] if names else ca.MX(0, 1)
 
-    def point_vec(body, pt, n):
-        return pslice(_point_names(body, pt, n))
+    second = {bm.spec.name: _second(bm) for bm in bodies}
+
+    def point_vec(body, pt, n, with_second=True):
+        return pslice(_point_names(body, pt, n, second[body] and with_second))
 
     nmodes = {bm.spec.name: bm.equations.structure.n_modes for bm in bodies}
     state = {"ground": (ca.MX.zeros(3), ca.MX.eye(3), ca.MX.zeros(6), ca.MX.zeros(6), ca.MX(0, 1), ca.MX(0, 1),
@@ -317,9 +340,10 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         else:
             Rp, Ap, wp, gp, ep, edp, J6p, Jep = state[j.parent]
             n_p = 0 if j.parent == "ground" else nmodes[j.parent]
-            key = (j.type, n_p, j.axis, j.quaternion)
+            sec = j.parent != "ground" and second[j.parent]
+            key = (j.type, n_p, j.axis, j.quaternion, sec)
             if key not in kin_cache:
-                kin_cache[key] = _kin_step(len(kin_cache), j, n_p)
+                kin_cache[key] = _kin_step(len(kin_cache), j, n_p, sec)
             if "s" in d:
                 s, sd, scols = s_all[d["s"]], sd_all[d["s"]], [nu + c for c in d["s"]]
             elif "q" in d:
@@ -369,7 +393,8 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
                     R, A, w, g, eta, etad, J6, Je = state[body]
                     nb = nmodes[body]
                     ends.append(((R, A, w, g, eta, etad, point_vec(body, point, nb)), nb, ca.vertcat(J6, Je)))
-            fn = _loop_function(i, lp, ends[0][1], ends[1][1], planar)
+            fn = _loop_function(i, lp, ends[0][1], ends[1][1], planar,
+                                tuple(b != "ground" and second[b] for b in (lp.body_a, lp.body_b)))
             ph, phd, Ga, Gb, bi = fn(*ends[0][0], *ends[1][0])
             Bfull = Ga @ ends[0][2] + Gb @ ends[1][2]
             phis.append(ph)
@@ -411,7 +436,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         R, A, w, g, eta, etad, J6, Je = state[o.body]
         n = nmodes[o.body]
         y = common_output(o, totals, PN, HN, (R, A, w[3:], eta, n),
-                          lambda pt, body=o.body, n=n: _point_mx(point_vec(body, pt, n), n))
+                          lambda pt, body=o.body, n=n: _point_mx(point_vec(body, pt, n, False), n))
         if y is not None:
             pass
         elif o.kind == "joint_coordinate":

@@ -98,7 +98,7 @@ def shift_to_centroid(body: ModalBody) -> ModalBody:
     """Move the origin to the undeformed centre of mass (c0 = 0)."""
     inv = compute_invariants(body)
     rc = inv.c0 / inv.mass
-    points = {k: MaterialPoint(p.position - rc, p.modes, p.rotations) for k, p in body.points.items()}
+    points = {k: MaterialPoint(p.position - rc, p.modes, p.rotations, p.second_order) for k, p in body.points.items()}
     return body.with_(nodes=body.nodes - rc, points=points)
 
 

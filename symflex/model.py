@@ -485,6 +485,9 @@ def parameter_value(nm: str, entries: dict, body, scene: Scene, damping: np.ndar
     a = "xyz".index(what[-1])
     if what.startswith("r_"):
         return float(mp.position[a])
+    if what.startswith("w"):   # second-order displacement w<i>_<j>_<axis>
+        i, j = (int(k) - 1 for k in what[1:-2].split("_"))
+        return float(mp.second_order[i, j, a])
     i = int(what.lstrip("uth")[:-2]) - 1
     return float((mp.modes if what.startswith("u") else mp.rotations)[i, a])
 

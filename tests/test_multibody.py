@@ -207,3 +207,49 @@ def test_two_link_arm_energy_balance_closes_with_the_joint_torque():
     after = e[t >= 1.0]
     assert np.ptp(after) < 1e-6 * after.max()              # no torque after 1 s: conserved
     assert np.ptp(res.output("theta2")) > 0.05             # the elbow swings, driven through the links
+
+
+FLAP = """
+name: flap_tip
+parameters: {{Om: {Om}}}
+bodies:
+  - name: hub
+    rigid: {{mass: 1.0, inertia: [1, 1, 1]}}
+    joint: {{type: revolute, parent: ground, axis: [0, 0, 1], drive: prescribed, value: "Om*t"}}
+  - name: beam
+    beam: {{length: 8.0, E: 6.8952e+10, rho: 2766.67, A: 7.2968e-5, I: 8.2189e-9, ends: clamped-free,
+           planes: [z], modes: 1, geometric_stiffening: true}}
+    joint: {{type: fixed, parent: hub, at: origin}}
+  - name: tipmass
+    rigid: {{mass: {M}, inertia: [1.0e-6, 1.0e-6, 1.0e-6]}}
+    joint: {{type: fixed, parent: beam, at: tip}}
+outputs:
+  w: {{kind: modal, body: beam, mode: 1}}
+simulation: {{t_end: 1.0}}
+analysis: {{time: 1.0, frequencies: 1}}
+"""
+
+
+@pytest.mark.parametrize("M", [0.0, 0.5])
+def test_a_tip_body_tensions_the_spinning_link(M):
+    """The flapwise frequency of a spinning cantilever carrying a rigid tip body (a separate body on a
+    fixed joint) against the one-mode Rayleigh quotient with the centrifugal tension
+    T(x) = Omega^2 (rho A (L^2 - x^2)/2 + M L): the tip body's share M Omega^2 L reaches the link only
+    through the foreshortening of the joint point (second-order shapes at joints)."""
+    from symflex.linearize import linear_modes
+    E, I, rho, A, L, Om = 6.8952e10, 8.2189e-9, 2766.67, 7.2968e-5, 8.0, 3.0
+    M_eff = M if M > 0 else 1e-9      # a rigid body needs mass; 1e-9 kg is no tip body
+    prep = prepare(parse_scene(FLAP.format(Om=Om, M=M_eff), "."))
+    f = linear_modes(prep, build(prep)).frequencies_hz[0]
+    bL = 1.8751040687119611
+    b = bL / L
+    s = (np.cosh(bL) + np.cos(bL)) / (np.sinh(bL) + np.sin(bL))
+    x = np.linspace(0.0, L, 200001)
+    phi = np.cosh(b * x) - np.cos(b * x) - s * (np.sinh(b * x) - np.sin(b * x))
+    d1 = b * (np.sinh(b * x) + np.sin(b * x) - s * (np.cosh(b * x) - np.cos(b * x)))
+    d2 = b * b * (np.cosh(b * x) + np.cos(b * x) - s * (np.sinh(b * x) + np.sin(b * x)))
+    K = E * I * np.trapezoid(d2**2, x)
+    Mq = rho * A * np.trapezoid(phi**2, x) + M_eff * phi[-1]**2
+    G = np.trapezoid((rho * A * (L * L - x * x) / 2 + M_eff * L) * d1**2, x)
+    f_ref = np.sqrt((K + Om**2 * G) / Mq) / (2 * np.pi)
+    assert abs(f - f_ref) < 1e-6 * f_ref, (f, f_ref)

@@ -29,11 +29,14 @@ class MaterialPoint:
     modes : (n, 3) displacement of the point in each mode.
     rotations : (n, 3) small rotation of the material at the point in each
         mode (for beams: the slopes), zeros where the source has none.
+    second_order : optional (n, n, 3) second-order displacement psi2_ij at the
+        point (see ModalBody.second_order): u = U eta + 1/2 eta^T psi2 eta.
     """
 
     position: np.ndarray
     modes: np.ndarray
     rotations: np.ndarray
+    second_order: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

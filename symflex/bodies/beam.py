@@ -216,7 +216,9 @@ def _tip_loaded(basis: ModalBody, n_keep: int, n_planes: int, tip_mass: float, t
     sgn = np.sign(np.einsum("ia,ic->ac", T, tip.modes).sum(axis=1))
     T = T * np.where(sgn == 0, 1.0, sgn)
     modes = np.einsum("ia,ipc->apc", T, basis.modes)
-    pts = {k: MaterialPoint(p.position, T.T @ p.modes, T.T @ p.rotations) for k, p in basis.points.items()}
+    pts = {k: MaterialPoint(p.position, T.T @ p.modes, T.T @ p.rotations,
+                            None if p.second_order is None else np.einsum("ia,jb,ijc->abc", T, T, p.second_order))
+           for k, p in basis.points.items()}
     second = None if basis.second_order is None else np.einsum("ia,jb,ijpc->abpc", T, T, basis.second_order)
     f = np.sqrt(np.clip(w2[: T.shape[1]], 0, None)) / (2 * np.pi)
     body = basis.with_(modes=modes, stiffness=0.5 * (T.T @ basis.stiffness @ T + (T.T @ basis.stiffness @ T).T),
@@ -397,6 +399,9 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
             raise ValueError("geometric_stiffening: needs a root that does not move axially "
                              "(ends clamped-free or pinned-free), got free-free")
         second = _foreshortening(cat, ends, xi, L)
+        psi2_pts = _foreshortening(cat, ends, xi_pts, L)
+        material_points = {k: MaterialPoint(p.position, p.modes, p.rotations, psi2_pts[:, :, j, :].copy())
+                           for j, (k, p) in enumerate(material_points.items())}
     body = ModalBody(
         name=name,
         nodes=nodes,
