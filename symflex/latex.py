@@ -76,6 +76,18 @@ def render(scene: Scene, frames: list[str], progress=None) -> tuple[str, dict]:
     from .pipeline import prepare
     say = progress or (lambda msg: None)
     ctxs = []
+    if scene.jointed:
+        # one section per body structure, named by the bodies that share it, in each body's own frame
+        from .pipeline import derive as derive_parts
+        prep = prepare(scene)
+        say("deriving the bodies' equations")
+        eqs = derive_parts(prep)
+        for st, e in eqs.items():
+            names = [pt.spec.name for pt in prep.parts if pt.structure == st]
+            ctx = frame_context(e)
+            ctx["frame"] = f"{', '.join(names)} ({st.frame})"
+            ctxs.append(ctx)
+        frames = []
     for fr in frames:
         sc = scene if fr == scene.body.frame else replace(scene, bodies=(replace(scene.body, frame=fr),))
         say(f"deriving the {fr} frame")
@@ -91,15 +103,19 @@ COUNT_KEYS = ["mass_matrix_nonzeros", "mass_matrix_ops", "forcing_ops", "constra
 def counts_table(counts: dict) -> str:
     """A plain-text table of operation counts, frames side by side."""
     frames = list(counts)
-    lines = ["quantity".ljust(22) + "".join(f.rjust(12) for f in frames)]
+    wd = [max(12, len(f) + 2) for f in frames]
+    lines = ["quantity".ljust(22) + "".join(f.rjust(w) for f, w in zip(frames, wd))]
     for k in COUNT_KEYS:
-        lines.append(k.replace("_", " ").ljust(22) + "".join(str(counts[f][k]).rjust(12) for f in frames))
+        lines.append(k.replace("_", " ").ljust(22) + "".join(str(counts[f][k]).rjust(w) for f, w in zip(frames, wd)))
     return "\n".join(lines)
 
 
 def write_equations(scene: Scene, frame: str | None, out: Path, pdf: bool = True,
                     progress=None) -> tuple[list[Path], dict]:
     frame = frame or scene.body.frame
+    if scene.jointed and frame != scene.body.frame:
+        raise ValueError(f"--frame: a scene of jointed bodies shows each body in its own frame "
+                         f"(bodies[i].frame); leave --frame out, got {frame!r}")
     if frame != "all" and frame not in FRAMES:
         raise ValueError(f"--frame: must be one of {', '.join(FRAMES)} or all, got {frame!r}")
     frames = list(FRAMES) if frame == "all" else [frame]

@@ -68,3 +68,16 @@ def test_unknown_frame_is_rejected(tmp_path):
     with pytest.raises(ValueError, match="--frame"):
         write_equations(sc, "mean_axes", tmp_path)
     assert not any(tmp_path.iterdir())
+
+
+def test_jointed_scene_shows_each_body_structure(tmp_path):
+    """A scene of jointed bodies gets one section per body structure, named by its bodies, with the
+    flexible rod's modal rows and the rigid bodies' rows."""
+    scene = load_scene(ROOT / "examples" / "flexible_slider_crank.yaml")
+    files, counts = write_equations(scene, None, tmp_path, pdf=False)
+    text = files[0].read_text()
+    assert set(counts) == {"crank (attached)", "rod (attached)", "slider (attached)"}
+    assert counts["rod (attached)"]["mass_matrix_nonzeros"] > counts["slider (attached)"]["mass_matrix_nonzeros"]
+    assert "rod (attached) (3 modes)" in text and r"\eta_{3}" in text
+    with pytest.raises(ValueError, match="each body in its own frame"):
+        write_equations(scene, "buckens", tmp_path, pdf=False)
