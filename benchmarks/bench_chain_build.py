@@ -20,6 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 
@@ -55,8 +56,8 @@ def build_once(n: int, assembly: str):
         z = model.consistent_z(0.0, x, p)
         k = 2000   # evaluations in one mapped call: the compiled cost, no Python per evaluation
         dae = model.function("dae").map(k)
-        args = (np.zeros((1, k)), np.tile(x[:, None], k), np.tile(z[:, None], k), np.tile(p[:, None], k),
-                np.zeros((0, k)))
+        args = [ca.DM(a) for a in (np.zeros((1, k)), np.tile(x[:, None], k), np.tile(z[:, None], k),
+                                   np.tile(p[:, None], k), np.zeros((0, k)))]   # converted once, outside the timing
         times = []
         for _ in range(5):
             tic = time.perf_counter()

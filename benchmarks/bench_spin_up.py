@@ -7,6 +7,13 @@ side by side: scipy's solve_ivp (RK45) driving the same compiled ODE function
 from Python, one Python call per right-hand side (what keeping Python in the
 loop costs).
 
+The last column accounts for the integrator's own cost: its time divided by
+(residual evaluations x one compiled evaluation + Jacobian evaluations x one
+compiled Jacobian), each compiled cost measured by a mapped call of 2000
+evaluations (no Python per evaluation). RK4 evaluates the ODE 4 times a step;
+CVODES and IDAS report their evaluations (nfevals, n_call_jacF). A ratio near
+1 means the time goes into the model, not into the integrator or Python.
+
     python benchmarks/bench_spin_up.py [--repeats 7]
 """
 
@@ -16,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -47,6 +55,29 @@ def main():
     i_tip = model.layout.y.index("tip_deflection")
     fo = model.function("outputs")
 
+    def compiled_cost(f, args, k=2000):
+        fm = f.map(k)
+        margs = [ca.DM(np.tile(np.asarray(a, dtype=float).reshape(-1, 1), (1, k))) for a in args]  # converted once
+        ts = []
+        for _ in range(5):
+            tic = time.perf_counter()
+            fm(*margs)
+            ts.append((time.perf_counter() - tic) / k)
+        return statistics.median(ts)
+
+    dae = model.function("dae")
+    z0 = model.consistent_z(0.0, x0, p)
+    nil = np.zeros(0)
+    cost = {"ode": compiled_cost(ode, [0.0, x0, nil, p, nil]), "dae": compiled_cost(dae, [0.0, x0, z0, p, nil]),
+            "jac_ode": compiled_cost(ode.jacobian(), [0.0, x0, nil, p, nil] + [np.zeros(ode.numel_out(i)) for i in range(4)]),
+            "jac_dae": compiled_cost(dae.jacobian(), [0.0, x0, z0, p, nil] + [np.zeros(dae.numel_out(i)) for i in range(4)])}
+
+    def ideal(meth, stats, steps):
+        if meth == "rk":
+            return 4 * steps * cost["ode"]
+        f, j = ("dae", "jac_dae") if meth == "idas" else ("ode", "jac_ode")
+        return stats.get("nfevals", 0) * cost[f] + stats.get("n_call_jacF", 0) * cost[j]
+
     def rhs(t, x):
         return np.array(ode(t, x, np.zeros(0), p, np.zeros(0))[0]).ravel()
 
@@ -59,7 +90,7 @@ def main():
     tip_base = np.array([float(fo(t, x, p)[i_tip]) for t, x in zip(sol.t, sol.y.T)])
     err_base = np.abs(tip_base - tip_ref).max()
 
-    rows = [("scipy RK45 + Python calls (baseline)", "1e-6", sol.nfev, base, err_base)]
+    rows = [("scipy RK45 + Python calls (baseline)", "1e-6", sol.nfev, base, err_base, sol.nfev * cost["ode"])]
     cases = [("idas", 1e-4, 1e-6), ("idas", 1e-6, 1e-8), ("cvodes", 1e-4, 1e-6), ("cvodes", 1e-6, 1e-8),
              ("adams", 1e-4, 1e-6), ("adams", 1e-6, 1e-8), ("rk", 2, None), ("rk", 4, None)]
     for meth, a, b_ in cases:
@@ -70,13 +101,16 @@ def main():
             ts.append(r.stats["wall_time_s"])
         err = np.abs(r.output("tip_deflection") - tip_ref).max()
         label = f"{meth} ({a} steps/output)" if meth == "rk" else f"{meth}"
-        rows.append((label, "-" if meth == "rk" else f"{a:g}", r.stats.get("nsteps", a * (len(grid) - 1)),
-                     statistics.median(ts), err))
+        steps = r.stats.get("nsteps", a * (len(grid) - 1))
+        rows.append((label, "-" if meth == "rk" else f"{a:g}", steps, statistics.median(ts), err,
+                     ideal(meth, r.stats, steps)))
     print(f"spin-up beam, 20 s, {len(grid)} outputs; median of {args.repeats} repeats; "
           f"reference: idas rtol 1e-11 ({ref.stats['nsteps']} steps)")
-    print(f"{'integrator':40s} {'rtol':>6s} {'steps/nfev':>10s} {'time [ms]':>10s} {'tip err [m]':>12s} {'speed-up':>9s}")
-    for label, rtol, steps, t, err in rows:
-        print(f"{label:40s} {rtol:>6s} {steps:>10d} {t * 1e3:10.2f} {err:12.2e} {base / t:9.1f}x")
+    print("compiled cost per evaluation [us]: " + ", ".join(f"{k} {v * 1e6:.2f}" for k, v in cost.items()))
+    print(f"{'integrator':40s} {'rtol':>6s} {'steps/nfev':>10s} {'time [ms]':>10s} {'tip err [m]':>12s} {'speed-up':>9s} "
+          f"{'time/(evals x cost)':>20s}")
+    for label, rtol, steps, t, err, ide in rows:
+        print(f"{label:40s} {rtol:>6s} {steps:>10d} {t * 1e3:10.2f} {err:12.2e} {base / t:9.1f}x {t / ide:19.2f}x")
 
 
 if __name__ == "__main__":
