@@ -253,3 +253,22 @@ def test_a_tip_body_tensions_the_spinning_link(M):
     G = np.trapezoid((rho * A * (L * L - x * x) / 2 + M_eff * L) * d1**2, x)
     f_ref = np.sqrt((K + Om**2 * G) / Mq) / (2 * np.pi)
     assert abs(f - f_ref) < 1e-6 * f_ref, (f, f_ref)
+
+
+def test_spacecraft_slew_momentum_is_the_torque_impulse(examples_dir):
+    """examples/spacecraft_appendages.yaml: after the torque pulse (20 sin^2(pi t/10) N m for 10 s) the
+    angular momentum is its impulse, 100 N m s, and the energy is close to the rigid coasting energy
+    H^2 / (2 I_z) with I_z of the bus and the two booms (the rest is the booms' ringing)."""
+    from symflex.scene import load_scene
+    prep = prepare(load_scene(examples_dir / "spacecraft_appendages.yaml"))
+    res = simulate_scene(prep, build(prep))
+    late = res.t >= 10.0
+    assert np.abs(res.output("angular_momentum_z")[late] - 100.0).max() < 1e-6
+    m = 2700 * 4.0e-4 * 6.0
+    I_boom = m / 6.0 * (7.0**3 - 1.0) / 3 + 2700 * 6.0 * 2.0e-7   # about z: axis from r = 1 to 7 m, section rho L Iz
+    E_rigid = 100.0**2 / (2 * (350.0 + 2 * I_boom))
+    E = res.output("energy")[late]
+    assert np.all(E >= E_rigid * (1 - 1e-9)) and np.all(E < E_rigid * 1.001)
+    assert np.ptp(E) < 1e-7 * E_rigid                                            # coasting: conserved
+    assert np.abs(res.output("left_tip_lag")).max() > 1e-3                       # the booms do lag
+    assert np.abs(res.output("left_tip_lag") - res.output("right_tip_lag")).max() < 1e-9   # symmetric
