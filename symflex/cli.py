@@ -43,6 +43,10 @@ def cmd_run(args) -> int:
         print(f"effects ({scene.effects.mode}, tolerance {scene.effects.tolerance:g}):")
         for line in r.prepared.effects.lines():
             print(f"  {line}")
+    for name, rep in (r.prepared.body_effects or {}).items():
+        print(f"effects of body {name} (list):")
+        for line in rep.lines():
+            print(f"  {line}")
     st = r.result.stats
     say(f"done: {st.get('nsteps', '?')} steps, integration {st['wall_time_s'] * 1e3:.1f} ms, "
         f"total {r.summary['timings_s']['total_s']:.2f} s")

@@ -139,12 +139,45 @@ def mode_classes(body, source_type: str) -> dict:
 def select_modes(body, keep):
     """The body with only the modes ``keep`` (indices, in order)."""
     keep = list(keep)
-    pts = {k: replace(p, modes=p.modes[keep], rotations=p.rotations[keep]) for k, p in body.points.items()}
+    pts = {k: replace(p, modes=p.modes[keep], rotations=p.rotations[keep],
+                      second_order=None if p.second_order is None else p.second_order[np.ix_(keep, keep)])
+           for k, p in body.points.items()}
     so = None if body.second_order is None else body.second_order[np.ix_(keep, keep)]
     return body.with_(modes=body.modes[keep], stiffness=body.stiffness[np.ix_(keep, keep)],
                       modal_mass=None if body.modal_mass is None else body.modal_mass[np.ix_(keep, keep)],
                       points=pts, second_order=so,
                       frequencies_hz=None if body.frequencies_hz is None else np.asarray(body.frequencies_hz)[keep])
+
+
+def effective_jointed_scene(scene, reports: list, n_source_modes: list):
+    """A scene of jointed bodies with each body's dropped effects taken out (``effects`` as a list
+    applies to every body): damping per body, gravity for the scene, dropped modes in the body's
+    initial_modes / initial_mode_rates and its modal outputs."""
+    bodies, outputs, gravity = list(scene.bodies), list(scene.outputs), scene.gravity
+    for i, (rep, n_src) in enumerate(zip(reports, n_source_modes)):
+        b = bodies[i]
+        if rep.off("gravity"):
+            gravity = (0.0, 0.0, 0.0)
+        if rep.off("damping"):
+            b = replace(b, damping_ratio=0.0, rayleigh=(0.0, 0.0))
+        if rep.dropped_modes:
+            keep = [k for k in range(n_src) if k not in rep.dropped_modes]
+
+            def pick(vals, key):
+                for k in rep.dropped_modes:
+                    if k < len(vals) and vals[k]:
+                        raise SceneError(f"bodies[{i}].{key}[{k}]: mode {k + 1} is dropped by effects, so its "
+                                         f"initial value must be 0, got {vals[k]}")
+                return tuple(v for k, v in enumerate(vals) if k not in rep.dropped_modes)
+            b = replace(b, initial_modes=pick(b.initial_modes, "initial_modes"),
+                        initial_mode_rates=pick(b.initial_mode_rates, "initial_mode_rates"))
+            for j, o in enumerate(outputs):
+                if o.kind == "modal" and o.body == b.name:
+                    if o.mode - 1 in rep.dropped_modes:
+                        raise SceneError(f"outputs.{o.name}.mode: mode {o.mode} of body {b.name} is dropped by effects")
+                    outputs[j] = replace(o, mode=keep.index(o.mode - 1) + 1)
+        bodies[i] = b
+    return replace(scene, bodies=tuple(bodies), outputs=tuple(outputs), gravity=gravity)
 
 
 def effective_scene(scene, report: EffectReport, n_source_modes: int):

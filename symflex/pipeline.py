@@ -49,6 +49,7 @@ class Prepared:
     digest: str
     timings: dict = field(default_factory=dict)
     effects: object = None  # EffectReport of a one-body scene (symflex.effects); None for jointed scenes
+    body_effects: dict | None = None   # jointed scenes with an effects list: body name -> EffectReport
 
     @property
     def model_name(self) -> str:
@@ -205,9 +206,19 @@ def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
 def prepare(scene: Scene) -> Prepared:
     """Build the bodies, change to each frame's basis, compute invariants and structures."""
     tic = time.perf_counter()
-    report = None
+    report, body_reports = None, None
     if scene.jointed:
-        parts = tuple(_prepare_body(scene, i)[0] for i in range(len(scene.bodies)))
+        lists = scene.effects.mode == "list"
+        done = [_prepare_body(scene, i, resolve_effects=lists) for i in range(len(scene.bodies))]
+        parts = tuple(pt for pt, _ in done)
+        if lists:
+            from .effects import effective_jointed_scene
+            reps = [rep for _, rep in done]
+            n_src = [pt.invariants.n_modes + len(rep.dropped_modes) for pt, rep in done]
+            scene = effective_jointed_scene(scene, reps, n_src)
+            parts = tuple(replace(pt, spec=b, damping=pt.damping if b.damped else None)
+                          for pt, b in zip(parts, scene.bodies))
+            body_reports = {b.name: rep for b, rep in zip(scene.bodies, reps)}
     else:
         from .effects import effective_scene
         part, report = _prepare_body(scene, 0, resolve_effects=True)
@@ -230,7 +241,7 @@ def prepare(scene: Scene) -> Prepared:
                                  "about its axis), so the 3-D mass matrix is singular; use planar: true, or give "
                                  "the body rotary inertia (a beam has it by default)")
     digest = content_digest(scene, [pt.structure for pt in parts])
-    return Prepared(scene, parts, digest, {"prepare_s": time.perf_counter() - tic}, report)
+    return Prepared(scene, parts, digest, {"prepare_s": time.perf_counter() - tic}, report, body_reports)
 
 
 def _check_jointed(scene: Scene, parts) -> None:

@@ -73,7 +73,9 @@ def run_scene(scene: Scene, out: Path | None = None, cache: Path | None = None, 
         "build": {"directory": str(b.directory), "reused": b.reused, "digest": prep.digest},
         "timings_s": dict(prep.timings, **b.timings, integrate_s=res.stats.get("wall_time_s")),
         "integrator": res.stats, "counts": b.manifest.get("counts", {}),
-        "effects": prep.effects.to_dict() if prep.effects is not None else {"mode": "all", "note": "jointed scene"},
+        "effects": (prep.effects.to_dict() if prep.effects is not None else
+                    {"mode": "list", "bodies": {k: v.to_dict() for k, v in prep.body_effects.items()}}
+                    if prep.body_effects else {"mode": "all", "note": "jointed scene"}),
         "frequencies_hz": [float(f) for f in (prep.body.frequencies_hz if prep.body.frequencies_hz is not None else [])],
         "outputs": {nm: {"final": float(res.y[-1, i]), "min": float(res.y[:, i].min()), "max": float(res.y[:, i].max())}
                     for i, nm in enumerate(res.layout.y)},

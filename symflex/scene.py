@@ -365,9 +365,9 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
 def _effects(r: Reader, bodies) -> EffectsSpec:
     """``effects`` (all, auto or a list of effect names) and ``effects_tolerance`` (docs/effects.md)."""
     spec = parse_effects(r.raw("effects", "all"), r.number("effects_tolerance", None, min_exclusive=0, max=1))
-    if spec.mode != "all" and bodies[0].joint is not None:
-        raise SceneError(f"effects: jointed scenes support only all (effects per body are not implemented), "
-                         f"got {spec.mode if spec.mode == 'auto' else list(spec.names)}")
+    if spec.mode == "auto" and bodies[0].joint is not None:
+        raise SceneError("effects: auto needs a one-body scene (its estimates use the frame motion); jointed "
+                         "scenes take all or a list, applied to every body, got auto")
     return spec
 
 

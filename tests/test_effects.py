@@ -310,11 +310,64 @@ def test_effects_list_and_single_name():
     assert parse_scene(SCENES["damped"] + "effects: damping\n", EX).effects.names == ("damping",)
 
 
-def test_jointed_scenes_take_only_all():
+def test_jointed_scenes_take_all_or_a_list_not_auto():
     text = (EX / "two_link_arm.yaml").read_text()
-    with pytest.raises(SceneError, match="effects: jointed scenes support only all"):
+    with pytest.raises(SceneError, match="effects: auto needs a one-body scene"):
         parse_scene(text + "\neffects: auto\n", EX)
     assert parse_scene(text + "\neffects: all\n", EX).effects.mode == "all"
+    assert parse_scene(text + "\neffects: [rigid_coupling, gyroscopic]\n", EX).effects.mode == "list"
+
+
+JOINTED_SPINUP = """
+name: spin_jointed_{tag}
+parameters: {{Ts: 15.0, Os: 4.0}}
+planar: true
+bodies:
+  - name: hub
+    rigid: {{mass: 1.0, inertia: [0, 0, 1.0]}}
+    joint: {{type: revolute, parent: ground, axis: [0, 0, 1], drive: prescribed,
+            value: "piecewise(t <= Ts, Os/Ts*(t^2/2 + (Ts/(2*pi))^2*(cos(2*pi*t/Ts) - 1)), Os*(t - Ts/2))"}}
+  - name: beam
+    beam: {{length: 8.0, E: 6.8952e+10, rho: 2766.67, A: 7.2968e-5, I: 8.2189e-9, ends: clamped-free,
+           planes: [y], modes: 3, geometric_stiffening: true}}
+    joint: {{type: fixed, parent: hub, at: origin}}
+{effects}
+outputs:
+  tip: {{kind: deflection, body: beam, point: tip, component: y}}
+simulation: {{t_end: 8.0, n_output: 81, integrator: idas, rtol: 1.0e-9, atol: 1.0e-11}}
+"""
+ONE_BODY_SPINUP = """
+name: spin_one_{tag}
+parameters: {{Ts: 15.0, Os: 4.0}}
+planar: true
+bodies:
+  - beam: {{length: 8.0, E: 6.8952e+10, rho: 2766.67, A: 7.2968e-5, I: 8.2189e-9, ends: clamped-free,
+           planes: [y], modes: 3, geometric_stiffening: true}}
+    frame: attached
+motion: {{type: prescribed, angle: "piecewise(t <= Ts, Os/Ts*(t^2/2 + (Ts/(2*pi))^2*(cos(2*pi*t/Ts) - 1)), Os*(t - Ts/2))"}}
+{effects}
+outputs:
+  tip: {{kind: deflection, point: tip, component: y}}
+simulation: {{t_end: 8.0, n_output: 81, integrator: idas, rtol: 1.0e-9, atol: 1.0e-11}}
+"""
+
+
+def test_an_effect_list_on_jointed_bodies_matches_the_one_body_scene():
+    """A list without inertia_variation, applied to a beam on a prescribed hub joint, gives the one-body
+    scene's result with the same list (a second formulation), and differs from the full model."""
+    lst = "effects: [rigid_coupling, gyroscopic, coriolis_coupling, centrifugal_softening, geometric_stiffening]"
+
+    def tip(template, tag, effects):
+        prep = prepare(parse_scene(template.format(tag=tag, effects=effects), "."))
+        return prep, simulate_scene(prep, build(prep)).output("tip")
+    prep_j, tj = tip(JOINTED_SPINUP, "list", lst)
+    _, t1 = tip(ONE_BODY_SPINUP, "list", lst)
+    _, tfull = tip(JOINTED_SPINUP, "all", "")
+    peak = np.abs(tfull).max()
+    assert np.abs(tj - t1).max() < 1e-7 * peak
+    assert np.abs(tj - tfull).max() > 1e-3 * peak
+    assert prep_j.body_effects["beam"].off("inertia_variation")
+    assert prep_j.body_effects["beam"].status("gravity") == "absent"
 
 
 def test_a_dropped_mode_with_an_initial_value_is_an_error():
