@@ -298,6 +298,8 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     t, x, p = ca.MX.sym("t"), ca.MX.sym("x", nq + nu), ca.MX.sym("p", len(p_names))
     nl = sum(_loop_rows(lp, planar) for lp in scene.loops)
     acc_all = ca.MX.sym("acc", nu + nl)      # (udot, lambda): outputs that need them get them from the solve
+    wdot = ca.MX.sym("wdot", nu)             # the DAE's udot: M udot is summed body by body, M never formed
+    Mw = ca.MX(nu, 1)
     acc, lam = acc_all[:nu], acc_all[nu:]
     q, u = x[:nq], x[nq:]
 
@@ -367,6 +369,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         Ju, Js = Jb[:, :nu], Jb[:, nu:]
         rhs_b = fb - Mb @ (gb + (Js @ sdd_all if ns else 0))
         M += Ju.T @ Mb @ Ju
+        Mw += Ju.T @ (Mb @ (Ju @ wdot))
         f += Ju.T @ rhs_b
         if ns:
             reac += Js.T @ (Mb @ (Ju @ acc) - rhs_b)
@@ -463,11 +466,12 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         t, x, p = ca.SX.sym("t"), ca.SX.sym("x", nq + nu), ca.SX.sym("p", len(p_names))
         acc_all = ca.SX.sym("acc", nu + nl)
         M, f, qdot, B, bias, stab, phi, phid, yv = core(t, x, p, acc_all)
+        wdot = Mw = None
     x_names = x_q + x_u
     lam_names = [f"{lp.name}.lambda_{i + 1}" for lp in scene.loops for i in range(_loop_rows(lp, planar))]
     jac = scene.jacobian if isinstance(M, ca.SX) else "finite_difference"
     fns, z_names, mx = equation_functions(name, t, x, p, qdot, M, f, B, bias, phi, None, x_names, lam_names,
-                                          jac, stab=stab)
+                                          jac, stab=stab, Mw=(wdot, Mw) if Mw is not None else None)
     if nl:
         fns["loops"] = ca.Function(f"{name}_loops", [t, x, p], [phi, phid, B], ["t", "x", "p"],
                                    ["phi", "phidot", "B"])

@@ -249,7 +249,7 @@ def symbolic_jacobian(mode: str, dae: ca.Function) -> bool:
 
 
 def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambda_names, jacobian="auto",
-                       stab=None):
+                       stab=None, Mw=None):
     """The named functions of ``M wdot + B^T lambda = f`` (index-1 form), shared by all model builders.
 
     ``jacobian``: ``symbolic`` generates ``jac_<name>_dae`` and ``jac_<name>_ode`` (exact, fast to
@@ -259,19 +259,22 @@ def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambd
 
     The constraint rows read ``B wdot + bias + stab = 0``; ``stab`` defaults to ``BAUMGARTE h`` (a
     velocity-level condition h = 0, as Tisserand's); ``Bh`` (dh/detadot), if given, adds the
-    ``constraint`` function.
+    ``constraint`` function. ``Mw = (wdot, expr)``, if given, is M wdot as an expression of its own
+    symbol ``wdot`` (a composed model sums it body by body without forming M), used by the DAE.
 
     Returns (functions, z names, (t, x, p, solution) as MX for output functions that need accelerations).
     """
     nw = M.shape[0]
     nl = B.shape[0]
     X = type(M)            # SX, or MX for composed models (then the Jacobians are left to finite differences)
-    wdot = X.sym("wdot", nw)
+    wdot, Mwdot = Mw if Mw is not None else (X.sym("wdot", nw), None)
+    if Mwdot is None:
+        Mwdot = M @ wdot
     lam = X.sym("lambda", nl)
     z = ca.vertcat(wdot, lam)
     if stab is None:
         stab = BAUMGARTE * h
-    alg = ca.vertcat(M @ wdot + B.T @ lam - f, B @ wdot + bias + stab)
+    alg = ca.vertcat(Mwdot + B.T @ lam - f, B @ wdot + bias + stab)
     KKT = ca.blockcat([[M, B.T], [B, X(nl, nl)]])
     rhs = ca.vertcat(f, -bias - stab)
     z_names = [f"d_{nm}" for nm in x_names[len(x_names) - nw:]] + list(lambda_names)
