@@ -59,6 +59,8 @@ TS, OS = 15.0, 4.0
 T_END, N_OUT = 20.0, 401
 BETA_L = (1.8751040687119611, 4.6940911329741745, 7.8547574382376126, 10.995540734875467)
 SYMFLEX_CASES = (("rk", 2), ("rk", 4), ("adams", 1e-4), ("adams", 1e-6), ("idas", 1e-6), ("idas", 1e-8))
+# the model axis: fewer modes are cheaper and, with a lower top frequency, let RK4 take one step per output
+FEWER_MODES = {2: (("rk", 1), ("rk", 2), ("adams", 1e-4)), 3: (("rk", 1), ("rk", 2), ("adams", 1e-4))}
 LEVELS = (1e-2, 3e-3, 1e-3, 1e-4)
 
 
@@ -206,26 +208,35 @@ def exudyn_run(exu, make, steps, grid, repeats, sparse=False):
 
 
 # ----------------------------------------------------------------------------- symflex
-def symflex_runs(repeats):
+def symflex_runs(repeats, modes=(4,)):
+    """symflex's runs: the scene's 4 modes with every integrator setting, and (``modes``) fewer modes
+    with the cheap ones; labels name the mode count when it is not 4. The last row is 4 modes."""
     from symflex.pipeline import build, prepare
     from symflex.run import simulate_scene
-    from symflex.scene import load_scene
+    from symflex.scene import load_scene, parse_scene
     from symflex.simulate import Options
-    prep = prepare(load_scene(SCENE))
-    b = build(prep)
-    own = simulate_scene(prep, b, Options("idas", 1e-11, 1e-13)).output("tip_deflection")   # converged
     rows = []
-    for meth, a in SYMFLEX_CASES:
-        opt = Options("rk", rk_steps=a) if meth == "rk" else Options(meth, a, a * 1e-2)
-        ti, tc = [], []
-        for _ in range(repeats):
-            tic = time.perf_counter()
-            r = simulate_scene(prep, b, opt)
-            tc.append(time.perf_counter() - tic)
-            ti.append(r.stats["wall_time_s"])
-        label = f"rk4, {a} steps/output" if meth == "rk" else f"{meth}, rtol {a:g}"
-        y = r.output("tip_deflection")
-        rows.append((label, statistics.median(ti), statistics.median(tc), y, float(np.abs(y - own).max())))
+    for nm in sorted(modes, reverse=False, key=lambda m: m == 4):   # 4 modes last
+        if nm == 4:
+            sc, cases, tag = load_scene(SCENE), SYMFLEX_CASES, ""
+        else:
+            text = SCENE.read_text().replace("modes: 4", f"modes: {nm}").replace("name: spin_up_beam",
+                                                                             f"name: spin_up_beam_{nm}modes")
+            sc, cases, tag = parse_scene(text, SCENE.parent), FEWER_MODES[nm], f"{nm} modes, "
+        prep = prepare(sc)
+        b = build(prep)
+        own = simulate_scene(prep, b, Options("idas", 1e-11, 1e-13)).output("tip_deflection")   # converged
+        for meth, a in cases:
+            opt = Options("rk", rk_steps=a) if meth == "rk" else Options(meth, a, a * 1e-2)
+            ti, tc = [], []
+            for _ in range(repeats):
+                tic = time.perf_counter()
+                r = simulate_scene(prep, b, opt)
+                tc.append(time.perf_counter() - tic)
+                ti.append(r.stats["wall_time_s"])
+            label = tag + (f"rk4, {a} steps/output" if meth == "rk" else f"{meth}, rtol {a:g}")
+            y = r.output("tip_deflection")
+            rows.append((label, statistics.median(ti), statistics.median(tc), y, float(np.abs(y - own).max())))
     pu = prepare(load_scene(SCENE_UNSTIFFENED))
     unstiff = simulate_scene(pu, build(pu), Options("idas", 1e-8, 1e-10)).output("tip_deflection")
     return rows, unstiff, r.t
@@ -237,6 +248,8 @@ def main():
     ap.add_argument("--full", action="store_true", help="also 32 elements and 8000 steps")
     ap.add_argument("--no-fast", action="store_true", help="Exudyn's standard build instead of exudynCPPfast")
     ap.add_argument("--plot", type=Path, default=None, help="write the work-precision plot (PNG) here")
+    ap.add_argument("--modes", type=int, nargs="+", default=[4, 3, 2], choices=[2, 3, 4],
+                    help="symflex mode counts on the model axis (4: the scene's)")
     args = ap.parse_args()
     if not args.no_fast:
         sys.exudynFast = True       # Exudyn's documented switch to its fast module (no range checks)
@@ -259,7 +272,7 @@ def main():
           f"{t_ref:.1f} s), max |tip| = {np.abs(ref).max():.4f} m")
 
     # symflex
-    rows, unstiff, t_grid = symflex_runs(args.repeats)
+    rows, unstiff, t_grid = symflex_runs(args.repeats, tuple(set(args.modes) | {4}))
     assert np.allclose(t_grid, grid)
     sym = [(label, ti, tc, float(np.abs(y - ref).max()), ie) for label, ti, tc, y, ie in rows]
 
@@ -290,21 +303,22 @@ def main():
           f"against the reference; integr. err: against symflex's own IDAS solution at rtol 1e-11 (the "
           f"integration error alone). ANCF slope offsets as {how} user functions; the most accurate ANCF run "
           f"({best[0]} elements, {best[1]} steps) is {best[3]:.2e} m from the reference.")
-    fast = [s for s in sym if s[4] <= 1e-4]
+    fast = [s for s in sym if s[4] <= 1e-4 and "modes," not in s[0]]
     if fast:
         f = min(fast, key=lambda s: s[1])
         print(f"target integration <= 10 ms at integration error <= 1e-4 m: symflex {f[0]}, {f[1] * 1e3:.2f} ms, "
               f"{f[4]:.1e} m: {'met' if f[1] <= 0.01 else 'NOT met'}")
+    sym4 = [s for s in sym if "modes," not in s[0]]
     print(f"target tip error <= 1e-4 m against the reference: "
-          f"{'met' if min(s[3] for s in sym) <= 1e-4 else 'NOT met'} by symflex's 4-mode model "
-          f"(best {min(s[3] for s in sym):.2e} m: the model's own error, not the integrator's)")
+          f"{'met' if min(s[3] for s in sym4) <= 1e-4 else 'NOT met'} by symflex's 4-mode model "
+          f"(best {min(s[3] for s in sym4):.2e} m: the model's own error, not the integrator's)")
 
-    # the same tip accuracy
-    floor = min(s[3] for s in sym)
+    # the same tip accuracy: the cheapest symflex configuration (integrator and mode count) meeting the level
+    floor = min(s[3] for s in sym4)
     print()
-    print(f"speed-up at the same tip accuracy (cheapest run meeting the level; symflex's 4-mode model is "
-          f"{floor:.2e} m from the reference at best):")
-    print(f"{'tip err <=':>10s} {'symflex':>22s} {'[ms]':>6s} {'Exudyn ANCF':>20s} {'[ms]':>7s} "
+    print(f"speed-up at the same tip accuracy (cheapest run meeting the level, over integrators and mode "
+          f"counts; symflex's 4-mode model is {floor:.2e} m from the reference at best):")
+    print(f"{'tip err <=':>10s} {'symflex':>31s} {'[ms]':>6s} {'Exudyn ANCF':>20s} {'[ms]':>7s} "
           f"{'ANCF/symflex':>18s}")
     for lev in LEVELS + (floor * 1.0001,):
         s_ok = [s for s in sym if s[3] <= lev]
@@ -316,7 +330,7 @@ def main():
             ("not reached", "-".rjust(7))
         ratio = (f"{a_best[2] / s_best[1]:.0f}x ({a_best[2] / s_best[2]:.0f}x)" if s_best and a_best
                  else "-").rjust(18)
-        print(f"{lev:10.2g} {sc[0]:>22s} {sc[1]} {ac[0]:>20s} {ac[1]} {ratio}")
+        print(f"{lev:10.2g} {sc[0]:>31s} {sc[1]} {ac[0]:>20s} {ac[1]} {ratio}")
 
     # Exudyn FFRF (linear, no stiffening) next to symflex with and without stiffening
     print()
@@ -344,12 +358,16 @@ def plot(path, sym, ancf, floor):
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(8.6, 4.4))
     for j, meth in enumerate(("rk4", "adams", "idas")):
-        pts = [s for s in sym if s[0].startswith(meth)]
+        pts = [s for s in sym if s[0].startswith(meth)]      # the 4-mode runs (fewer modes: grey below)
         mk = "o^v"[j]
         ax.loglog([s[1] for s in pts], [s[3] for s in pts], mk, color="C0",
                   label=f"symflex {meth}: error vs. reference")
         ax.loglog([s[1] for s in pts], [s[4] for s in pts], mk, mfc="none", color="C0",
                   label=f"symflex {meth}: integration error only")
+    few = [s for s in sym if "modes," in s[0]]
+    if few:
+        ax.loglog([s[1] for s in few], [s[3] for s in few], "D", ms=4, color="0.5",
+                  label="symflex, 2 or 3 modes: error vs. reference")
     for i, ne in enumerate(sorted({a[0] for a in ancf})):
         pts = [(a[2], a[3]) for a in sorted(ancf, key=lambda a: a[1]) if a[0] == ne and a[4] == "ok"]
         if pts:
