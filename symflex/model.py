@@ -298,6 +298,7 @@ def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambd
     fns["ode"] = ca.Function(f"{name}_ode", [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)],
                              [ca.vertcat(qdm, solm[:nw]), mx_empty, mx_empty, mx_empty], *dae_io)
     fns["accel"] = ca.Function(f"{name}_accel", [tm, xm, pm], [solm], ["t", "x", "p"], ["z"])
+    fns["rk4"] = rk4_step(name, fns["ode"], x.numel(), p.numel())
     if X is ca.MX or not symbolic_jacobian(jacobian, fns["dae"]):
         return fns, z_names, (tm, xm, pm, solm)
     fns["jac_dae"] = state_jacobian(fns["dae"])
@@ -309,6 +310,22 @@ def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambd
     fns["jac_ode"] = _jacobian_signature(fns["ode"], {("ode", "x"): ca.vertcat(Jq, Jsol[:nw, :])},
                                          [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)], ca.MX)
     return fns, z_names, (tm, xm, pm, solm)
+
+
+def rk4_step(name, ode: ca.Function, nx: int, np_: int) -> ca.Function:
+    """``<name>_rk4(x, t, h, p) -> x_next``: one classical Runge-Kutta step of the ODE form, compiled
+    with the model, so that a fixed-step integration is one loop over compiled steps."""
+    x, t, h, p = ca.MX.sym("x", nx), ca.MX.sym("t"), ca.MX.sym("h"), ca.MX.sym("p", np_)
+    e = ca.MX(0, 1)
+
+    def f(tt, xx):
+        return ode(tt, xx, e, p, e)[0]
+    k1 = f(t, x)
+    k2 = f(t + h / 2, x + h / 2 * k1)
+    k3 = f(t + h / 2, x + h / 2 * k2)
+    k4 = f(t + h, x + h * k3)
+    return ca.Function(f"{name}_rk4", [x, t, h, p], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)],
+                       ["x", "t", "h", "p"], ["x_next"])
 
 
 def output_function(name, t, x, p, acc, ys, mx):

@@ -30,9 +30,17 @@ class RunResult:
     files: dict
 
 
+_LOADED: dict = {}
+
+
 def load_model(b: Build) -> LoadedModel:
-    return LoadedModel(b.library, b.manifest["name"], Layout.from_dict(b.manifest["layout"]),
-                       finite_differences=b.manifest.get("jacobians") == "finite_difference")
+    """The compiled model of a build, loaded once per library and digest in a process (its loaded
+    functions and integration loops are reused by later simulations)."""
+    key = (str(b.library), b.manifest.get("digest"))
+    if key not in _LOADED:
+        _LOADED[key] = LoadedModel(b.library, b.manifest["name"], Layout.from_dict(b.manifest["layout"]),
+                                   finite_differences=b.manifest.get("jacobians") == "finite_difference")
+    return _LOADED[key]
 
 
 def initial_x(scene: Scene, layout: Layout) -> np.ndarray:

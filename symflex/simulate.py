@@ -122,10 +122,7 @@ def integrate(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndar
                               dict(common, reltol=options.rtol, abstol=options.atol, linear_multistep_method=lmm))
         args = {"x0": x0, "p": p}
     elif options.method == "rk":
-        # CasADi counts finite elements over the whole horizon: rk_steps per output interval
-        integ = ca.integrator("sim", "rk", model.function("ode"), t0, tout,
-                              {"number_of_finite_elements": options.rk_steps * len(tout)})
-        args = {"x0": x0, "p": p}
+        return _rk_compiled(model, x0, p, t_grid, options.rk_steps)
     else:
         raise ValueError(f"simulation.integrator: must be idas, cvodes, adams or rk, got {options.method!r}")
     tic = time.perf_counter()
@@ -142,6 +139,34 @@ def integrate(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndar
     stats["wall_time_s"] = wall
     y = evaluate_outputs(model, t_grid, xs, p)
     return SimulationResult(t_grid, xs, y, lay, stats)
+
+
+def _rk_compiled(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndarray, k: int) -> SimulationResult:
+    """Classical RK4 with ``k`` equal steps per output interval: the library's compiled step, repeated by
+    one CasADi mapaccum over the whole grid (no Python per step). Needs a uniform grid."""
+    dt = np.diff(t_grid)
+    if not np.allclose(dt, dt[0], rtol=1e-12, atol=0.0):
+        raise SimulationError("rk failed: the fixed-step integrator needs equally spaced output times")
+    h = float(dt[0]) / k
+    nx = len(x0)
+    n = k * (len(t_grid) - 1)
+    key = ("rk_loop", n)
+    if key not in model._cache:       # built once per step count, reused by later runs
+        step = model.function("rk4")
+        X, P, H = ca.MX.sym("X", nx + 1), ca.MX.sym("P", len(p)), ca.MX.sym("H")
+        acc = ca.Function("rk_acc", [X, P, H], [ca.vertcat(step(X[:nx], X[nx], H, P), X[nx] + H)])
+        model._cache[key] = acc.mapaccum("rk_loop", n, [0], [0])
+    loop = model._cache[key]
+    arg = ca.DM(np.r_[x0, t_grid[0]])
+    tic = time.perf_counter()
+    out = np.array(loop(arg, ca.DM(p), h))
+    wall = time.perf_counter() - tic
+    if not np.all(np.isfinite(out[:, -1])):
+        raise SimulationError("rk failed: the state became infinite or NaN (the step is too large for the "
+                              "stiffest mode; raise simulation.rk_steps)")
+    xs = np.vstack([np.asarray(x0, dtype=float).reshape(1, -1), out[:nx, k - 1::k].T])
+    stats = {"method": "rk", "nsteps": n, "nfevals": 4 * n, "success": True, "wall_time_s": wall}
+    return SimulationResult(t_grid, xs, evaluate_outputs(model, t_grid, xs, p), model.layout, stats)
 
 
 def evaluate_outputs(model: LoadedModel, t_grid: np.ndarray, xs: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -161,6 +161,24 @@ int free_beam_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define free_beam_outputs_SZ_RES 1
 #define free_beam_outputs_SZ_IW 0
 #define free_beam_outputs_SZ_W 0
+int free_beam_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int free_beam_rk4_checkout(void);
+void free_beam_rk4_release(int mem);
+void free_beam_rk4_incref(void);
+void free_beam_rk4_decref(void);
+casadi_int free_beam_rk4_n_in(void);
+casadi_int free_beam_rk4_n_out(void);
+casadi_real free_beam_rk4_default_in(casadi_int i);
+const char* free_beam_rk4_name_in(casadi_int i);
+const char* free_beam_rk4_name_out(casadi_int i);
+const casadi_int* free_beam_rk4_sparsity_in(casadi_int i);
+const casadi_int* free_beam_rk4_sparsity_out(casadi_int i);
+int free_beam_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int free_beam_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define free_beam_rk4_SZ_ARG 12
+#define free_beam_rk4_SZ_RES 8
+#define free_beam_rk4_SZ_IW 0
+#define free_beam_rk4_SZ_W 418
 void free_beam_casadi_version(int* major, int* minor, int* patch);
 int free_beam_casadi_int_size(void);
 int free_beam_casadi_real_size(void);

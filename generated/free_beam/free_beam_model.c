@@ -193,3 +193,20 @@ int free_beam_eval_outputs(const double *t, const double *x, const double *p, do
   free_beam_outputs_release(mem);
   return flag;
 }
+
+int free_beam_eval_rk4(const double *x, const double *t, const double *h, const double *p, double *x_next) {
+  static const casadi_real *arg[12];
+  static casadi_real *res[8];
+  static casadi_int iw[1];
+  static casadi_real w[474];
+  int mem, flag;
+  arg[0] = x;
+  arg[1] = t;
+  arg[2] = h;
+  arg[3] = p;
+  res[0] = x_next;
+  mem = free_beam_rk4_checkout();
+  flag = free_beam_rk4(arg, res, iw, w, mem);
+  free_beam_rk4_release(mem);
+  return flag;
+}

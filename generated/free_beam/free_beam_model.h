@@ -37,6 +37,8 @@ int free_beam_eval_mass(const double *t, const double *x, const double *p, doubl
 int free_beam_eval_ode(const double *t, const double *x, const double *p, double *ode);
 /* free_beam_outputs: t[1], x[21], p[51] -> y[5] */
 int free_beam_eval_outputs(const double *t, const double *x, const double *p, double *y);
+/* free_beam_rk4: x[21], t[1], h[1], p[51] -> x_next[21] */
+int free_beam_eval_rk4(const double *x, const double *t, const double *h, const double *p, double *x_next);
 
 #ifdef __cplusplus
 }

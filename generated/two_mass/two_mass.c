@@ -35,6 +35,7 @@ extern "C" {
 #define casadi_dot CASADI_PREFIX(dot)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -1777,6 +1778,198 @@ CASADI_SYMBOL_EXPORT int two_mass_outputs_work_bytes(casadi_int *sz_arg, casadi_
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* two_mass_rk4:(x[8],t,h,p[27])->(x_next[8]) */
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_int i;
+  casadi_real **res1=res+1, *rr, *w00=w+92, w01, w02, w03, *w06=w+100, w07, w08, *w09=w+108, *w10=w+116;
+  const casadi_real **arg1=arg+4, *cr, *cs, *wr00, *wr05;
+  /* #0: @0 = input[0][0] */
+  wr00 = arg[0] ? arg[0] : casadi_zeros;
+  /* #1: @1 = input[2][0] */
+  w01 = arg[2] ? arg[2][0] : 0;
+  /* #2: @2 = 6 */
+  w02 = 6.;
+  /* #3: @2 = (@1/@2) */
+  w02  = (w01/w02);
+  /* #4: @3 = input[1][0] */
+  w03 = arg[1] ? arg[1][0] : 0;
+  /* #5: @4 = 0x1 */
+  /* #6: @5 = input[3][0] */
+  wr05 = arg[3] ? arg[3] : casadi_zeros;
+  /* #7: {@6, NULL, NULL, NULL} = two_mass_ode(@3, @0, @4, @5, @4) */
+  arg1[0]=(&w03);
+  arg1[1]=wr00;
+  arg1[2]=0;
+  arg1[3]=wr05;
+  arg1[4]=0;
+  res1[0]=w06;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
+  /* #8: @7 = 2 */
+  w07 = 2.;
+  /* #9: @7 = (@1/@7) */
+  w07  = (w01/w07);
+  /* #10: @7 = (@3+@7) */
+  w07  = (w03+w07);
+  /* #11: @8 = 2 */
+  w08 = 2.;
+  /* #12: @8 = (@1/@8) */
+  w08  = (w01/w08);
+  /* #13: @9 = (@8*@6) */
+  for (i=0, rr=w09, cs=w06; i<8; ++i) (*rr++)  = (w08*(*cs++));
+  /* #14: @9 = (@0+@9) */
+  for (i=0, rr=w09, cr=wr00, cs=w09; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #15: {@10, NULL, NULL, NULL} = two_mass_ode(@7, @9, @4, @5, @4) */
+  arg1[0]=(&w07);
+  arg1[1]=w09;
+  arg1[2]=0;
+  arg1[3]=wr05;
+  arg1[4]=0;
+  res1[0]=w10;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
+  /* #16: @9 = (2.*@10) */
+  for (i=0, rr=w09, cs=w10; i<8; ++i) *rr++ = (2.* *cs++ );
+  /* #17: @6 = (@6+@9) */
+  for (i=0, rr=w06, cs=w09; i<8; ++i) (*rr++) += (*cs++);
+  /* #18: @7 = 2 */
+  w07 = 2.;
+  /* #19: @7 = (@1/@7) */
+  w07  = (w01/w07);
+  /* #20: @7 = (@3+@7) */
+  w07  = (w03+w07);
+  /* #21: @8 = 2 */
+  w08 = 2.;
+  /* #22: @8 = (@1/@8) */
+  w08  = (w01/w08);
+  /* #23: @10 = (@8*@10) */
+  for (i=0, rr=w10, cs=w10; i<8; ++i) (*rr++)  = (w08*(*cs++));
+  /* #24: @10 = (@0+@10) */
+  for (i=0, rr=w10, cr=wr00, cs=w10; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #25: {@9, NULL, NULL, NULL} = two_mass_ode(@7, @10, @4, @5, @4) */
+  arg1[0]=(&w07);
+  arg1[1]=w10;
+  arg1[2]=0;
+  arg1[3]=wr05;
+  arg1[4]=0;
+  res1[0]=w09;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
+  /* #26: @10 = (2.*@9) */
+  for (i=0, rr=w10, cs=w09; i<8; ++i) *rr++ = (2.* *cs++ );
+  /* #27: @6 = (@6+@10) */
+  for (i=0, rr=w06, cs=w10; i<8; ++i) (*rr++) += (*cs++);
+  /* #28: @3 = (@3+@1) */
+  w03 += w01;
+  /* #29: @9 = (@1*@9) */
+  for (i=0, rr=w09, cs=w09; i<8; ++i) (*rr++)  = (w01*(*cs++));
+  /* #30: @9 = (@0+@9) */
+  for (i=0, rr=w09, cr=wr00, cs=w09; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #31: {@10, NULL, NULL, NULL} = two_mass_ode(@3, @9, @4, @5, @4) */
+  arg1[0]=(&w03);
+  arg1[1]=w09;
+  arg1[2]=0;
+  arg1[3]=wr05;
+  arg1[4]=0;
+  res1[0]=w10;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
+  /* #32: @6 = (@6+@10) */
+  for (i=0, rr=w06, cs=w10; i<8; ++i) (*rr++) += (*cs++);
+  /* #33: @6 = (@2*@6) */
+  for (i=0, rr=w06, cs=w06; i<8; ++i) (*rr++)  = (w02*(*cs++));
+  /* #34: @0 = (@0+@6) */
+  for (i=0, rr=w00, cr=wr00, cs=w06; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #35: output[0][0] = @0 */
+  casadi_copy(w00, 8, res[0]);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int two_mass_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f10(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int two_mass_rk4_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void two_mass_rk4_release(int mem) { (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void two_mass_rk4_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void two_mass_rk4_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int two_mass_rk4_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int two_mass_rk4_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real two_mass_rk4_default_in(casadi_int i) { (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* two_mass_rk4_name_in(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return "x";
+    case 1: return "t";
+    case 2: return "h";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* two_mass_rk4_name_out(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return "x_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* two_mass_rk4_sparsity_in(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s4;
+    case 2: return casadi_s4;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* two_mass_rk4_sparsity_out(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int two_mass_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 12;
+  if (sz_res) *sz_res = 8;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 124;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int two_mass_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 124*sizeof(casadi_real);
   return 0;
 }
 

@@ -161,6 +161,24 @@ int two_mass_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define two_mass_outputs_SZ_RES 1
 #define two_mass_outputs_SZ_IW 0
 #define two_mass_outputs_SZ_W 0
+int two_mass_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int two_mass_rk4_checkout(void);
+void two_mass_rk4_release(int mem);
+void two_mass_rk4_incref(void);
+void two_mass_rk4_decref(void);
+casadi_int two_mass_rk4_n_in(void);
+casadi_int two_mass_rk4_n_out(void);
+casadi_real two_mass_rk4_default_in(casadi_int i);
+const char* two_mass_rk4_name_in(casadi_int i);
+const char* two_mass_rk4_name_out(casadi_int i);
+const casadi_int* two_mass_rk4_sparsity_in(casadi_int i);
+const casadi_int* two_mass_rk4_sparsity_out(casadi_int i);
+int two_mass_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int two_mass_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define two_mass_rk4_SZ_ARG 12
+#define two_mass_rk4_SZ_RES 8
+#define two_mass_rk4_SZ_IW 0
+#define two_mass_rk4_SZ_W 124
 void two_mass_casadi_version(int* major, int* minor, int* patch);
 int two_mass_casadi_int_size(void);
 int two_mass_casadi_real_size(void);

@@ -155,3 +155,20 @@ int two_mass_eval_outputs(const double *t, const double *x, const double *p, dou
   two_mass_outputs_release(mem);
   return flag;
 }
+
+int two_mass_eval_rk4(const double *x, const double *t, const double *h, const double *p, double *x_next) {
+  static const casadi_real *arg[12];
+  static casadi_real *res[8];
+  static casadi_int iw[1];
+  static casadi_real w[156];
+  int mem, flag;
+  arg[0] = x;
+  arg[1] = t;
+  arg[2] = h;
+  arg[3] = p;
+  res[0] = x_next;
+  mem = two_mass_rk4_checkout();
+  flag = two_mass_rk4(arg, res, iw, w, mem);
+  two_mass_rk4_release(mem);
+  return flag;
+}

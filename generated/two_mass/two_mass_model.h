@@ -37,6 +37,8 @@ int two_mass_eval_mass(const double *t, const double *x, const double *p, double
 int two_mass_eval_ode(const double *t, const double *x, const double *p, double *ode);
 /* two_mass_outputs: t[1], x[8], p[27] -> y[4] */
 int two_mass_eval_outputs(const double *t, const double *x, const double *p, double *y);
+/* two_mass_rk4: x[8], t[1], h[1], p[27] -> x_next[8] */
+int two_mass_eval_rk4(const double *x, const double *t, const double *h, const double *p, double *x_next);
 
 #ifdef __cplusplus
 }
