@@ -380,8 +380,13 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     for bm in bodies:
         j = bm.spec.joint
         if j.drive == "force":
-            k = cidx[bm.spec.name]["u"][0]
-            f[k] += ex.to_casadi(j.value, {**{kk: p[pidx[f"param.{kk}"]] for kk in scene.parameters}, "t": t})
+            env = {**{kk: p[pidx[f"param.{kk}"]] for kk in scene.parameters}, "t": t}
+            if j.type == "spherical":   # torque on the child, reacted by the parent: its power is tau . omega_rel
+                for k, e in zip(cidx[bm.spec.name]["u"], j.value):
+                    f[k] += ex.to_casadi(e, env)
+            else:
+                k = cidx[bm.spec.name]["u"][0]
+                f[k] += ex.to_casadi(j.value, env)
 
     # loop-closure joints: B udot + bias + 2 a phidot + a^2 phi = 0 with B = dphidot/du
     if nl:

@@ -410,9 +410,14 @@ def _joint(r: Reader, names) -> Joint:
     if abs(nq - 1) > 1e-6:
         raise r.error("quaternion", f"must be a unit quaternion [w, x, y, z], got norm {nq:.6g}")
     drive = r.string("drive", "free", choices=("free", "force", "prescribed"))
-    if kind in ("fixed", "free", "spherical") and drive != "free":
+    if kind in ("fixed", "free") and drive != "free":
         raise r.error("drive", f"a {kind} joint has no coordinate to drive, got {drive}")
-    value = r.expression("value", names) if drive != "free" else None
+    if kind == "spherical" and drive == "prescribed":
+        raise r.error("drive", "a spherical joint is free or driven by a torque (drive: force), got prescribed")
+    if kind == "spherical" and drive == "force":   # a torque vector, components in the joint's rotating frame
+        value = tuple(_expr_item(r, "value", i, v, names) for i, v in enumerate(r.seq("value", length=3)))
+    else:
+        value = r.expression("value", names) if drive != "free" else None
     q0, u0 = (r.number("q0", 0.0), r.number("u0", 0.0)) if kind in ("revolute", "prismatic") else (0.0, 0.0)
     omega0 = tuple(r.vector("omega0", [0.0, 0.0, 0.0])) if kind == "spherical" else (0.0, 0.0, 0.0)
     hold = r.boolean("hold", False) if kind in ("revolute", "prismatic", "spherical") else False

@@ -240,3 +240,45 @@ def test_constraint_drift_needs_loops():
                                            "b: {body: slider, point: origin}}\n", "")
     with pytest.raises(SceneError, match="constraint_drift needs loop-closure joints"):
         parse_scene(text, ".")
+
+
+def test_torque_driven_spherical_joint_follows_eulers_equations():
+    """A rigid body on a spherical joint at its centre of mass, spinning about z and driven by a torque
+    (body components) about x: its body-frame angular velocity follows Euler's equations
+    I w' + w x I w = tau, integrated by scipy."""
+    from scipy.integrate import solve_ivp
+    I = np.array([0.4, 0.6, 0.9])
+    text = """
+name: sph_torque
+bodies:
+  - name: top
+    rigid: {mass: 2.0, inertia: [0.4, 0.6, 0.9]}
+    joint: {type: spherical, parent: ground, drive: force, value: ["0.3*cos(2*t)", "0", "0.1"],
+            omega0: [0.2, 0.0, 3.0]}
+outputs:
+  wx: {kind: angular_velocity, component: x}
+  wy: {kind: angular_velocity, component: y}
+  wz: {kind: angular_velocity, component: z}
+simulation: {t_end: 3.0, n_output: 61, integrator: idas, rtol: 1.0e-10, atol: 1.0e-12}
+"""
+    res = run(text)
+
+    def euler(t, w):
+        tau = np.array([0.3 * np.cos(2 * t), 0.0, 0.1])
+        return (tau - np.cross(w, I * w)) / I
+    ref = solve_ivp(euler, (0, 3.0), [0.2, 0.0, 3.0], t_eval=res.t, rtol=1e-11, atol=1e-12).y.T
+    got = np.column_stack([col(res, k) for k in ("wx", "wy", "wz")])
+    assert np.abs(got - ref).max() < 1e-7
+    assert np.ptp(got[:, 1]) > 0.1          # the torque about x tilts the spin: w_y really moves
+
+
+def test_spherical_joints_cannot_be_prescribed():
+    bad = """
+name: sph_bad
+bodies:
+  - name: b
+    rigid: {mass: 1.0, inertia: [1, 1, 1]}
+    joint: {type: spherical, parent: ground, drive: prescribed, value: "t"}
+"""
+    with pytest.raises(SceneError, match=r"bodies\[0\].joint.drive: a spherical joint is free or driven by a torque"):
+        parse_scene(bad, ".")
