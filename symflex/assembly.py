@@ -25,7 +25,7 @@ from . import expr as ex
 from .lower import Lowering
 from .validate import SceneError
 from .model import (CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, bind_state, body_loads,
-                    common_output, equation_functions, output_function, point_params)
+                    common_output, equation_functions, output_function, point_param_names, point_params)
 
 @dataclass(frozen=True)
 class BodyModel:
@@ -62,11 +62,7 @@ def points_needed(scene) -> dict:
 
 
 def _point_names(body: str, pt: str, n: int, second: bool = False) -> list:
-    """Parameter names of a material point: position r, mode displacements U and rotations Th, and
-    (``second``) its second-order displacements w_ij (u = r + U eta + 1/2 eta^T w eta)."""
-    return ([f"{body}.{pt}.r_{a}" for a in "xyz"] + [f"{body}.{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
-            + [f"{body}.{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"]
-            + ([f"{body}.{pt}.w{i+1}_{j+1}_{a}" for i in range(n) for j in range(n) for a in "xyz"] if second else []))
+    return point_param_names(f"{body}.", pt, n, second)
 
 
 def _second(bm) -> bool:
@@ -84,8 +80,8 @@ def _point_split(pt, n: int, second: bool):
         if not second:
             return 0
         W = pt[3 + 6 * n:]
-        return 0.5 * sum((eta[i] * eta[j] * W[3 * (n * i + j):3 * (n * i + j) + 3]
-                          for i in range(n) for j in range(n)), ca.SX.zeros(3))
+        return 0.5 * sum(eta[i] * eta[j] * W[3 * (n * i + j):3 * (n * i + j) + 3]
+                         for i in range(n) for j in range(n))
     return r, U, Th, u2
 
 
@@ -444,7 +440,9 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         R, A, w, g, eta, etad, J6, Je = state[o.body]
         n = nmodes[o.body]
         y = common_output(o, totals, PN, HN, (R, A, w[3:], eta, n),
-                          lambda pt, body=o.body, n=n: _point_mx(point_vec(body, pt, n, False), n))
+                          lambda pt, body=o.body, n=n: _point_mx(point_vec(body, pt, n, False), n),
+                          (lambda pt, body=o.body, n=n, eta=eta: _point_split(point_vec(body, pt, n), n, True)[3](eta))
+                          if second[o.body] else None)
         if y is not None:
             pass
         elif o.kind == "joint_coordinate":

@@ -86,12 +86,24 @@ def point_names(scene: Scene) -> list[str]:
     return sorted(names)
 
 
-def parameter_layout(scene: Scene, free_entries: list[str], n: int) -> tuple:
+def point_param_names(prefix: str, pt: str, n: int, second: bool = False) -> list:
+    """Parameter names of a material point: position r, mode displacements U and rotations Th, and
+    (``second``) its second-order displacements w_ij (u = r + U eta + 1/2 eta^T w eta)."""
+    return ([f"{prefix}{pt}.r_{a}" for a in "xyz"] + [f"{prefix}{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
+            + [f"{prefix}{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"]
+            + ([f"{prefix}{pt}.w{i+1}_{j+1}_{a}" for i in range(n) for j in range(n) for a in "xyz"] if second else []))
+
+
+def second_order_displacement(P: dict, prefix: str, pt: str, n: int, eta):
+    """1/2 eta^T w eta at a material point (its foreshortening, for second-order shapes)."""
+    return 0.5 * sum(eta[i] * eta[j] * ca.vertcat(*[P[f"{prefix}{pt}.w{i+1}_{j+1}_{a}"] for a in "xyz"])
+                     for i in range(n) for j in range(n))
+
+
+def parameter_layout(scene: Scene, free_entries: list[str], n: int, second: bool = False) -> tuple:
     names = list(free_entries)
     for pt in point_names(scene):
-        names += [f"{pt}.r_{a}" for a in "xyz"]
-        names += [f"{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
-        names += [f"{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"]
+        names += point_param_names("", pt, n, second)
     names += [f"param.{k}" for k in scene.parameters]
     if any(scene.gravity):
         names += ["g_x", "g_y", "g_z"]
@@ -153,11 +165,12 @@ def body_loads(low: Lowering, eqs: BodyEquations, A, g, loads, point, eta, pvals
         low.memo[s_] = val
 
 
-def common_output(o, totals: dict, PN, HN, body, point):
+def common_output(o, totals: dict, PN, HN, body, point, second=None):
     """The output kinds single-body and jointed models share; None for the others.
 
     ``totals``: energy, kinetic_energy, strain_energy; PN, HN: inertial momenta; ``body``:
-    (R, A, omega, eta, n) of the output's body; ``point(name) -> (r, U, Th)``.
+    (R, A, omega, eta, n) of the output's body; ``point(name) -> (r, U, Th)``; ``second(name)``, if
+    given, the point's second-order displacement (bodies with geometric stiffening).
     """
     R, A, om3, eta, n = body
     kd = o.kind
@@ -171,7 +184,8 @@ def common_output(o, totals: dict, PN, HN, body, point):
         return HN[o.component]
     if kd in ("deflection", "position"):
         r, U, _ = point(o.point)
-        return (U @ eta)[o.component] if kd == "deflection" else (R + A @ (r + U @ eta))[o.component]
+        u = U @ eta + (second(o.point) if second is not None else 0)
+        return u[o.component] if kd == "deflection" else (R + A @ (r + u))[o.component]
     if kd == "chord_deflection":
         (r, U, _), (ra, Ua, _), (rb, Ub, _) = point(o.point), point(o.points[0]), point(o.points[1])
         s = _chord_fraction(r, ra, rb)
@@ -351,7 +365,7 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene, probe=None) -> Casa
     n = st.n_modes
     kind = model_kind(scene)
     free_names = [nm for nm, _ in eqs.params]
-    p_names = parameter_layout(scene, free_names, n)
+    p_names = parameter_layout(scene, free_names, n, bool(st.second_order))
     t = ca.SX.sym("t")
     p = ca.SX.sym("p", len(p_names))
     P = {nm: p[i] for i, nm in enumerate(p_names)}
@@ -465,7 +479,8 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene, probe=None) -> Casa
     totals = {"energy": T + Uel + Vg, "kinetic_energy": T, "strain_energy": Uel}
     for o in scene.outputs:
         kd = o.kind
-        y = common_output(o, totals, PN, HN, (R, A, om3, eta, n), point)
+        y = common_output(o, totals, PN, HN, (R, A, om3, eta, n), point,
+                          (lambda pt: second_order_displacement(P, "", pt, n, eta)) if st.second_order else None)
         if y is not None:  # a kind shared with jointed models
             pass
         elif kd == "reaction_force":

@@ -53,3 +53,21 @@ def test_unstiffened_model_diverges(reference):
     # it follows the reference while the hub is slow, and departs once Omega passes omega_1
     slow = t < 2.0
     assert np.abs(tip[slow] - tip_ref[slow]).max() < 5e-3
+
+
+def test_axial_tip_deflection_is_the_foreshortening():
+    """The tip's axial deflection output (component x) carries the second-order shapes: it follows the
+    reference's hub-frame tip x minus L (the inextensible beam's foreshortening, about -2 cm here),
+    which the linear modes alone (zero axial displacement) would miss entirely."""
+    t = np.linspace(0.0, 10.0, 101)
+    ax_ref = ref_model.tip_axial(t, n_segments=40) - 8.0
+    text = (ROOT / "examples" / "spin_up_beam.yaml").read_text().replace(
+        "  hub_torque: {kind: reaction_torque, component: z}",
+        "  tip_axial: {kind: deflection, point: tip, component: x}").replace(
+        "t_end: 20.0", "t_end: 10.0").replace("n_output: 401", "n_output: 101").replace(
+        "name: spin_up_beam", "name: spin_up_axial")
+    from symflex.scene import parse_scene
+    prep = prepare(parse_scene(text, ROOT / "examples"))
+    ax = simulate_scene(prep, build(prep)).output("tip_axial")
+    assert np.abs(ax_ref).max() > 1e-2
+    assert np.abs(ax - ax_ref).max() < 2e-3 * np.abs(ax_ref).max()     # measured 1.1e-5 m of 2.05e-2 m
