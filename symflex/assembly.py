@@ -1,8 +1,9 @@
 """Bodies joined by joints: assembly in joint coordinates by velocity projection.
 
 Each body keeps its own sympy equations ``M_b wdot_b = f_b`` in its body frame
-(w_b = (v_b, omega_b, etadot_b)); the system is assembled in CasADi, where
-expression swell does not bite::
+(w_b = (v_b, omega_b, etadot_b)); the system is composed in CasADi from small
+functions per joint, per body structure and per loop joint, where expression
+swell does not bite::
 
     w_b = J_b(q) u + (prescribed-joint terms),   wdot_b = J_b udot + gamma_b
     M = sum_b J_b^T M_b J_b,                     f = sum_b J_b^T (f_b - M_b gamma_b) + Q_drive
@@ -25,7 +26,8 @@ from . import expr as ex
 from .lower import Lowering
 from .validate import SceneError
 from .model import (CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, bind_state, body_loads,
-                    common_output, equation_functions, output_function, point_param_names, point_params)
+                    common_output, damping_matrix, damping_names, equation_functions, half_quadratic,
+                    output_function, point_param_names, point_params)
 
 @dataclass(frozen=True)
 class BodyModel:
@@ -61,27 +63,19 @@ def points_needed(scene) -> dict:
     return {k: sorted(v) for k, v in need.items()}
 
 
-def _point_names(body: str, pt: str, n: int, second: bool = False) -> list:
-    return point_param_names(f"{body}.", pt, n, second)
-
-
 def _second(bm) -> bool:
     """Whether the body carries second-order shapes (geometric stiffening) that its joint points follow."""
     return bool(bm.equations.structure.second_order) and bm.body.second_order is not None
 
 
 def _point_split(pt, n: int, second: bool):
-    """(r, U, Th, u2(eta)) of a point parameter vector laid out as ``_point_names``."""
+    """(r, U, Th, u2(eta)) of a point parameter vector laid out as ``point_param_names``."""
     r = pt[:3]
     U = ca.reshape(pt[3:3 + 3 * n], 3, n)
     Th = ca.reshape(pt[3 + 3 * n:3 + 6 * n], 3, n)
 
     def u2(eta):
-        if not second:
-            return 0
-        W = pt[3 + 6 * n:]
-        return 0.5 * sum(eta[i] * eta[j] * W[3 * (n * i + j):3 * (n * i + j) + 3]
-                         for i in range(n) for j in range(n))
+        return half_quadratic(pt[3 + 6 * n:], eta, n) if second else 0
     return r, U, Th, u2
 
 
@@ -93,7 +87,7 @@ def parameter_layout(scene, bodies: list[BodyModel]) -> tuple:
         n = bm.equations.structure.n_modes
         names += [pre + nm for nm in _body_locals(bm)]
         for pt in pts[bm.spec.name]:
-            names += _point_names(bm.spec.name, pt, n, _second(bm))
+            names += point_param_names(pre, pt, n, _second(bm))
     names += [f"param.{k}" for k in scene.parameters]
     if any(scene.gravity):
         names += ["g_x", "g_y", "g_z"]
@@ -190,7 +184,7 @@ def _body_locals(bm) -> list:
     n = bm.equations.structure.n_modes
     names = [nm for nm, _ in bm.equations.params]
     if bm.spec.damped:
-        names += [f"C_{i+1}_{j+1}" for i in range(n) for j in range(n)]
+        names += damping_names(n)
     return names
 
 
@@ -220,9 +214,8 @@ def _body_function(key, bm, scene, p_names):
                lambda pt: point_params(P, pre, pt, n), e, pvals, planar)
     Mb, fb = low(eqs.mass_matrix), low(eqs.forcing)
     if b.damped:
-        C = ca.reshape(ca.vertcat(*[P[f"{pre}C_{i+1}_{j+1}"] for i in range(n) for j in range(n)]), n, n).T
         nr = Mb.shape[0] - n
-        fb[nr:] = fb[nr:] - C @ ed
+        fb[nr:] = fb[nr:] - damping_matrix(P, pre, n) @ ed
     Tb, Ub = low(eqs.kinetic_energy), low(eqs.strain_energy)
     energy = Tb + Ub - low(eqs.invariants.m) * ca.dot(g, R) - ca.dot(g, A @ low(eqs.first_moment))
     Pb, Hb = A @ low(eqs.linear_momentum), A @ low(eqs.angular_momentum)
@@ -266,12 +259,12 @@ def _loop_function(key, lp, n_a: int, n_b: int, planar: bool, second=(False, Fal
     return ca.Function(f"loop_{key}", ins, [phi, phid, G[0], G[1], bias], names, ["phi", "phidot", "G_a", "G_b", "bias"])
 
 
-def _select(rows, cols, n_cols):
-    """A constant 0/1 matrix with a one at (i, cols[i])."""
-    S = ca.DM(len(rows), n_cols)
-    for i, c in zip(rows, cols):
+def _select(cols, n_cols):
+    """A constant 0/1 matrix (as MX) with a one at (i, cols[i]): picks entries of a length-n_cols vector."""
+    S = ca.DM(len(cols), n_cols)
+    for i, c in enumerate(cols):
         S[i, c] = 1.0
-    return S
+    return ca.MX(S)
 
 
 def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
@@ -313,8 +306,8 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
 
     second = {bm.spec.name: _second(bm) for bm in bodies}
 
-    def point_vec(body, pt, n, with_second=True):
-        return pslice(_point_names(body, pt, n, second[body] and with_second))
+    def point_vec(body, pt, n):
+        return pslice(point_param_names(f"{body}.", pt, n, second[body]))
 
     nmodes = {bm.spec.name: bm.equations.structure.n_modes for bm in bodies}
     state = {"ground": (ca.MX.zeros(3), ca.MX.eye(3), ca.MX.zeros(6), ca.MX.zeros(6), ca.MX(0, 1), ca.MX(0, 1),
@@ -334,7 +327,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
             A = _quat_matrix(quat)
             w = u[d["u"]]
             g = ca.MX.zeros(6)
-            J6 = ca.MX(_select(range(6), d["u"], ncol))
+            J6 = _select(d["u"], ncol)
         else:
             Rp, Ap, wp, gp, ep, edp, J6p, Jep = state[j.parent]
             n_p = 0 if j.parent == "ground" else nmodes[j.parent]
@@ -351,9 +344,9 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
             ptv = ca.MX(ca.DM(j.at)) if j.parent == "ground" else point_vec(j.parent, j.at, n_p)
             R, A, w, g, X, L = kin_cache[key](Rp, Ap, wp, gp, ep, edp, s, sd, ptv)
             # columns of (etadot_p, sdot): the parent's modal speeds, then the joint speeds
-            Jl = ca.vertcat(Jep, ca.MX(_select(range(len(scols)), scols, ncol)))
+            Jl = ca.vertcat(Jep, _select(scols, ncol))
             J6 = X @ J6p + L @ Jl
-        Je = ca.MX(_select(range(n), d["eta_u"], ncol))
+        Je = _select(d["eta_u"], ncol)
         state[b.name] = (R, A, w, g, eta, etad, J6, Je)
         bkey = (id(bm.equations), b.damped, b.name if any(ld.body == b.name for ld in scene.loads) else "")
         if bkey not in body_cache:
@@ -373,10 +366,10 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         PN, HN = PN + Pb, HN + Hb
 
     # joint drives: generalized forces on the joint coordinates
+    env = {**{kk: p[pidx[f"param.{kk}"]] for kk in scene.parameters}, "t": t}
     for bm in bodies:
         j = bm.spec.joint
         if j.drive == "force":
-            env = {**{kk: p[pidx[f"param.{kk}"]] for kk in scene.parameters}, "t": t}
             if j.type == "spherical":   # torque on the child, reacted by the parent: its power is tau . omega_rel
                 for k, e in zip(cidx[bm.spec.name]["u"], j.value):
                     f[k] += ex.to_casadi(e, env)
@@ -386,7 +379,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
 
     # loop-closure joints: B udot + bias + 2 a phidot + a^2 phi = 0 with B = dphidot/du
     if nl:
-        phis, phids, Bs_, biases = [], [], [], []
+        rows = []          # per loop joint: (phi, phidot, dphidot/d(u, sdot), bias)
         for i, lp in enumerate(scene.loops):
             ends = []
             for body, point in ((lp.body_a, lp.point_a), (lp.body_b, lp.point_b)):
@@ -400,15 +393,11 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
             fn = _loop_function(i, lp, ends[0][1], ends[1][1], planar,
                                 tuple(b != "ground" and second[b] for b in (lp.body_a, lp.body_b)))
             ph, phd, Ga, Gb, bi = fn(*ends[0][0], *ends[1][0])
-            Bfull = Ga @ ends[0][2] + Gb @ ends[1][2]
-            phis.append(ph)
-            phids.append(phd)
-            Bs_.append(Bfull)
-            biases.append(bi)
-        phi, phid = ca.vertcat(*phis), ca.vertcat(*phids)
-        Bfull = ca.vertcat(*Bs_)
+            rows.append((ph, phd, Ga @ ends[0][2] + Gb @ ends[1][2], bi))
+        phi, phid, Bfull, bias = (ca.vertcat(*c) for c in zip(*rows))
         B, Bs = Bfull[:, :nu], Bfull[:, nu:]
-        bias = ca.vertcat(*biases) + (Bs @ sdd_all if ns else 0)
+        if ns:
+            bias += Bs @ sdd_all
         alpha = p[pidx["loop_stabilization"]]
         stab = 2 * alpha * phid + alpha * alpha * phi
         if ns:
@@ -439,10 +428,9 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     for o in scene.outputs:
         R, A, w, g, eta, etad, J6, Je = state[o.body]
         n = nmodes[o.body]
-        y = common_output(o, totals, PN, HN, (R, A, w[3:], eta, n),
-                          lambda pt, body=o.body, n=n: _point_mx(point_vec(body, pt, n, False), n),
-                          (lambda pt, body=o.body, n=n, eta=eta: _point_split(point_vec(body, pt, n), n, True)[3](eta))
-                          if second[o.body] else None)
+        split = (lambda pt, body=o.body, n=n: _point_split(point_vec(body, pt, n), n, second[body]))
+        y = common_output(o, totals, PN, HN, (R, A, w[3:], eta, n), lambda pt: split(pt)[:3],
+                          (lambda pt, eta=eta: split(pt)[3](eta)) if second[o.body] else None)
         if y is not None:
             pass
         elif o.kind == "joint_coordinate":
@@ -481,10 +469,6 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     fns["outputs"] = output_function(name, t, x, p, acc_all, [yv] if ys else [], mx)
     layout = Layout("multibody", tuple(x_names), tuple(z_names), tuple(p_names), tuple(y_names), nq, nu, 0, nl)
     return CasadiModel(name, layout, fns)
-
-
-def _point_mx(v, n):
-    return v[:3], ca.reshape(v[3:3 + 3 * n], 3, n), ca.reshape(v[3 + 3 * n:], 3, n)
 
 
 def _loop_rows(lp, planar: bool) -> int:

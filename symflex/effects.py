@@ -149,35 +149,56 @@ def select_modes(body, keep):
                       frequencies_hz=None if body.frequencies_hz is None else np.asarray(body.frequencies_hz)[keep])
 
 
+def _undamped(body):
+    return replace(body, damping_ratio=0.0, rayleigh=(0.0, 0.0))
+
+
+def _kept_values(vals, dropped, path: str, n: int | None = None) -> tuple:
+    """Initial modal values without the dropped modes (which must start at 0), of the first ``n``
+    modes if given; trailing zeros trimmed."""
+    for i in dropped:
+        if i < len(vals) and vals[i]:
+            raise SceneError(f"{path}[{i}]: mode {i + 1} is dropped by effects, so its initial value must be 0, "
+                             f"got {vals[i]}")
+    out = [v for i, v in enumerate(vals[:n] if n is not None else vals) if i not in dropped]
+    while out and out[-1] == 0.0:
+        out.pop()
+    return tuple(out)
+
+
+def _renumbered_outputs(outputs, dropped, keep, body: str | None = None) -> tuple:
+    """Modal outputs (of ``body``, or of the only body) renumbered to the kept modes."""
+    outs = []
+    for o in outputs:
+        if o.kind == "modal" and (body is None or o.body == body):
+            if o.mode - 1 in dropped:
+                of = "" if body is None else f" of body {body}"
+                raise SceneError(f"outputs.{o.name}.mode: mode {o.mode}{of} is dropped by effects")
+            o = replace(o, mode=keep.index(o.mode - 1) + 1)
+        outs.append(o)
+    return tuple(outs)
+
+
 def effective_jointed_scene(scene, reports: list, n_source_modes: list):
     """A scene of jointed bodies with each body's dropped effects taken out (``effects`` as a list
     applies to every body): damping per body, gravity for the scene, dropped modes in the body's
     initial_modes / initial_mode_rates and its modal outputs."""
-    bodies, outputs, gravity = list(scene.bodies), list(scene.outputs), scene.gravity
+    bodies, outputs, gravity = list(scene.bodies), tuple(scene.outputs), scene.gravity
     for i, (rep, n_src) in enumerate(zip(reports, n_source_modes)):
         b = bodies[i]
         if rep.off("gravity"):
             gravity = (0.0, 0.0, 0.0)
         if rep.off("damping"):
-            b = replace(b, damping_ratio=0.0, rayleigh=(0.0, 0.0))
+            b = _undamped(b)
         if rep.dropped_modes:
-            keep = [k for k in range(n_src) if k not in rep.dropped_modes]
-
-            def pick(vals, key):
-                for k in rep.dropped_modes:
-                    if k < len(vals) and vals[k]:
-                        raise SceneError(f"bodies[{i}].{key}[{k}]: mode {k + 1} is dropped by effects, so its "
-                                         f"initial value must be 0, got {vals[k]}")
-                return tuple(v for k, v in enumerate(vals) if k not in rep.dropped_modes)
-            b = replace(b, initial_modes=pick(b.initial_modes, "initial_modes"),
-                        initial_mode_rates=pick(b.initial_mode_rates, "initial_mode_rates"))
-            for j, o in enumerate(outputs):
-                if o.kind == "modal" and o.body == b.name:
-                    if o.mode - 1 in rep.dropped_modes:
-                        raise SceneError(f"outputs.{o.name}.mode: mode {o.mode} of body {b.name} is dropped by effects")
-                    outputs[j] = replace(o, mode=keep.index(o.mode - 1) + 1)
+            dropped = rep.dropped_modes
+            keep = [k for k in range(n_src) if k not in dropped]
+            b = replace(b, initial_modes=_kept_values(b.initial_modes, dropped, f"bodies[{i}].initial_modes"),
+                        initial_mode_rates=_kept_values(b.initial_mode_rates, dropped,
+                                                        f"bodies[{i}].initial_mode_rates"))
+            outputs = _renumbered_outputs(outputs, dropped, keep, b.name)
         bodies[i] = b
-    return replace(scene, bodies=tuple(bodies), outputs=tuple(outputs), gravity=gravity)
+    return replace(scene, bodies=tuple(bodies), outputs=outputs, gravity=gravity)
 
 
 def effective_scene(scene, report: EffectReport, n_source_modes: int):
@@ -187,30 +208,15 @@ def effective_scene(scene, report: EffectReport, n_source_modes: int):
     if report.off("gravity"):
         changes["gravity"] = (0.0, 0.0, 0.0)
     if report.off("damping"):
-        body = replace(body, damping_ratio=0.0, rayleigh=(0.0, 0.0))
+        body = _undamped(body)
     if report.dropped_modes:
-        keep = [i for i in range(n_source_modes) if i not in report.dropped_modes]
+        dropped = report.dropped_modes
+        keep = [i for i in range(n_source_modes) if i not in dropped]
         ini = scene.initial
-
-        def pick(vals, key):
-            for i in report.dropped_modes:
-                if i < len(vals) and vals[i]:
-                    raise SceneError(f"initial.{key}[{i}]: mode {i + 1} is dropped by effects, so its initial "
-                                     f"value must be 0, got {vals[i]}")
-            full = list(vals) + [0.0] * (n_source_modes - len(vals))
-            out = [full[i] for i in keep]
-            while out and out[-1] == 0.0:
-                out.pop()
-            return tuple(out)
-        changes["initial"] = replace(ini, modes=pick(ini.modes, "modes"), mode_rates=pick(ini.mode_rates, "mode_rates"))
-        outs = []
-        for o in scene.outputs:
-            if o.kind == "modal":
-                if o.mode - 1 in report.dropped_modes:
-                    raise SceneError(f"outputs.{o.name}.mode: mode {o.mode} is dropped by effects")
-                o = replace(o, mode=keep.index(o.mode - 1) + 1)
-            outs.append(o)
-        changes["outputs"] = tuple(outs)
+        changes["initial"] = replace(ini, modes=_kept_values(ini.modes, dropped, "initial.modes", n_source_modes),
+                                     mode_rates=_kept_values(ini.mode_rates, dropped, "initial.mode_rates",
+                                                             n_source_modes))
+        changes["outputs"] = _renumbered_outputs(scene.outputs, dropped, keep)
     if body is not scene.body:
         changes["bodies"] = (body,) + tuple(scene.bodies[1:])
     return replace(scene, **changes) if changes else scene

@@ -94,10 +94,25 @@ def point_param_names(prefix: str, pt: str, n: int, second: bool = False) -> lis
             + ([f"{prefix}{pt}.w{i+1}_{j+1}_{a}" for i in range(n) for j in range(n) for a in "xyz"] if second else []))
 
 
+def half_quadratic(W, eta, n: int):
+    """1/2 eta^T w eta for the second-order displacements w_ij stacked as in ``point_param_names``."""
+    return 0.5 * sum(eta[i] * eta[j] * W[3 * (n * i + j):3 * (n * i + j) + 3] for i in range(n) for j in range(n))
+
+
 def second_order_displacement(P: dict, prefix: str, pt: str, n: int, eta):
     """1/2 eta^T w eta at a material point (its foreshortening, for second-order shapes)."""
-    return 0.5 * sum(eta[i] * eta[j] * ca.vertcat(*[P[f"{prefix}{pt}.w{i+1}_{j+1}_{a}"] for a in "xyz"])
-                     for i in range(n) for j in range(n))
+    W = ca.vertcat(*[P[f"{prefix}{pt}.w{i+1}_{j+1}_{a}"] for i in range(n) for j in range(n) for a in "xyz"])
+    return half_quadratic(W, eta, n)
+
+
+def damping_names(n: int) -> list:
+    """Parameter names of the modal damping matrix C (row by row)."""
+    return [f"C_{i+1}_{j+1}" for i in range(n) for j in range(n)]
+
+
+def damping_matrix(P: dict, prefix: str, n: int):
+    """The modal damping matrix C from the parameters (``damping_names``, with ``prefix``)."""
+    return ca.reshape(ca.vertcat(*[P[prefix + nm] for nm in damping_names(n)]), n, n).T
 
 
 def parameter_layout(scene: Scene, free_entries: list[str], n: int, second: bool = False) -> tuple:
@@ -108,7 +123,7 @@ def parameter_layout(scene: Scene, free_entries: list[str], n: int, second: bool
     if any(scene.gravity):
         names += ["g_x", "g_y", "g_z"]
     if scene.body.damped:
-        names += [f"C_{i+1}_{j+1}" for i in range(n) for j in range(n)]
+        names += damping_names(n)
     return tuple(names)
 
 
@@ -436,8 +451,7 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene, probe=None) -> Casa
     M_full = low(eqs.mass_matrix)
     f_full = low(eqs.forcing)
     if scene.body.damped:
-        C = ca.reshape(ca.vertcat(*[P[f"C_{i+1}_{j+1}"] for i in range(n) for j in range(n)]), n, n).T
-        f_full[nr:] = f_full[nr:] - C @ etad
+        f_full[nr:] = f_full[nr:] - damping_matrix(P, "", n) @ etad
 
     if kind == "prescribed":
         M = M_full[nr:, nr:]

@@ -63,11 +63,15 @@ class LoadedModel:
         self.finite_differences = finite_differences   # no jac_* in the library: derivatives by FD
         self._cache: dict = {}
 
-    def function(self, key: str) -> ca.Function:
+    def cached(self, key, make):
+        """``make()``, built once per key for this model (loaded functions, integration loops)."""
         if key not in self._cache:
-            opts = {"enable_fd": True} if self.finite_differences else {}
-            self._cache[key] = ca.external(f"{self.name}_{key}", self.library, opts)
+            self._cache[key] = make()
         return self._cache[key]
+
+    def function(self, key: str) -> ca.Function:
+        opts = {"enable_fd": True} if self.finite_differences else {}
+        return self.cached(key, lambda: ca.external(f"{self.name}_{key}", self.library, opts))
 
     def consistent_z(self, t0: float, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
         return np.array(self.function("accel")(t0, x0, p)).ravel()
@@ -150,13 +154,13 @@ def _rk_compiled(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.n
     h = float(dt[0]) / k
     nx = len(x0)
     n = k * (len(t_grid) - 1)
-    key = ("rk_loop", n)
-    if key not in model._cache:       # built once per step count, reused by later runs
+
+    def make():
         step = model.function("rk4")
         X, P, H = ca.MX.sym("X", nx + 1), ca.MX.sym("P", len(p)), ca.MX.sym("H")
         acc = ca.Function("rk_acc", [X, P, H], [ca.vertcat(step(X[:nx], X[nx], H, P), X[nx] + H)])
-        model._cache[key] = acc.mapaccum("rk_loop", n, [0], [0])
-    loop = model._cache[key]
+        return acc.mapaccum("rk_loop", n, [0], [0])
+    loop = model.cached(("rk_loop", n), make)     # built once per step count, reused by later runs
     arg = ca.DM(np.r_[x0, t_grid[0]])
     tic = time.perf_counter()
     out = np.array(loop(arg, ca.DM(p), h))
