@@ -139,13 +139,15 @@ def mode_classes(body, source_type: str) -> dict:
 def select_modes(body, keep):
     """The body with only the modes ``keep`` (indices, in order)."""
     keep = list(keep)
-    pts = {k: replace(p, modes=p.modes[keep], rotations=p.rotations[keep],
-                      second_order=None if p.second_order is None else p.second_order[np.ix_(keep, keep)])
+
+    def sub(a, k):   # the first k axes restricted to ``keep``
+        return None if a is None else a[np.ix_(*([keep] * k))]
+    pts = {k: replace(p, modes=p.modes[keep], rotations=p.rotations[keep], second_order=sub(p.second_order, 2),
+                      fourth_order=sub(p.fourth_order, 4))
            for k, p in body.points.items()}
-    so = None if body.second_order is None else body.second_order[np.ix_(keep, keep)]
     return body.with_(modes=body.modes[keep], stiffness=body.stiffness[np.ix_(keep, keep)],
-                      modal_mass=None if body.modal_mass is None else body.modal_mass[np.ix_(keep, keep)],
-                      points=pts, second_order=so,
+                      modal_mass=sub(body.modal_mass, 2), points=pts, second_order=sub(body.second_order, 2),
+                      fourth_order=sub(body.fourth_order, 4), quartic_stiffness=sub(body.quartic_stiffness, 4),
                       frequencies_hz=None if body.frequencies_hz is None else np.asarray(body.frequencies_hz)[keep])
 
 

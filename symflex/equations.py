@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 from dataclasses import dataclass, field
 
 import sympy as sp
 
-from .layout import SYM_PAIRS, Structure, forced_value, invariant_entries
+from .layout import SYM_PAIRS, Structure, forced_value, invariant_entries, sorted_indices
 
 log = logging.getLogger(__name__)
 
@@ -45,12 +46,13 @@ class SymbolicInvariants:
     params: tuple  # (name, Symbol) pairs actually free
     S2: dict = None  # (i, j) -> 3-vector, symmetric; None without second-order shapes
     J2g: dict = None  # (i, j) -> 3x3, the geometric part of J2 kept apart (Structure.j2_split); else None
+    fourth: dict = None  # Structure.fourth_order: group -> {sorted index tuple -> entry (3-vector, 3x3 or scalar)}
 
 
 def symbolic_invariants(structure: Structure) -> SymbolicInvariants:
     n = structure.n_modes
     vals, params = {}, []
-    for name, group, idx in invariant_entries(n, structure.second_order, structure.j2_split):
+    for name, group, idx in invariant_entries(n, structure.second_order, structure.j2_split, structure.fourth_order):
         forced = forced_value(structure, name, group, idx)
         if forced is None:
             s = sp.Symbol(name, real=True)
@@ -86,7 +88,44 @@ def symbolic_invariants(structure: Structure) -> SymbolicInvariants:
               for i in range(n) for j in range(n)}
     J2g = {(i, j): symt("J2g", (min(i, j), max(i, j))) for i in range(n) for j in range(n)} \
         if structure.j2_split else None
-    return SymbolicInvariants(vals[("m", ())], c0, S, symt("J0"), J1, J2, alpha, G, Me, K, tuple(params), S2, J2g)
+    fourth = None
+    if structure.fourth_order:
+        q3, q4, pairs = sorted_indices(n, 3), sorted_indices(n, 4), sorted_indices(n, 2)
+        vec = lambda g, ix: sp.Matrix([vals[(g, ix + (a,))] for a in range(3)])   # noqa: E731
+        fourth = {"S4": {ix: vec("S4", ix) for ix in q4},
+                  "J3": {ix: symt("J3", ix) for ix in q3},
+                  "J4": {ix: symt("J4", ix) for ix in q4},
+                  "G3": {ij + (k,): vec("G3", ij + (k,)) for ij in pairs for k in range(n)},
+                  "Me2": {ij + kl: vals[("Me2", min(ij, kl) + max(ij, kl))] for ij in pairs for kl in pairs},
+                  "K4": {ix: vals[("K4", ix)] for ix in q4}}
+    return SymbolicInvariants(vals[("m", ())], c0, S, symt("J0"), J1, J2, alpha, G, Me, K, tuple(params), S2, J2g,
+                              fourth)
+
+
+def symmetric_form(entries: dict, eta, zero):
+    """sum over all index tuples of T_{i1..ik} eta_i1 ... eta_ik for a symmetric tensor given by its entries at
+    sorted index tuples (each entry times its number of distinct orderings)."""
+    out = zero
+    for ix, val in entries.items():
+        mult = math.factorial(len(ix))
+        for c in set(ix):
+            mult //= math.factorial(ix.count(c))
+        out = out + mult * val * sp.Mul(*[eta[i] for i in ix])
+    return out
+
+
+def _fourth_order_terms(inv: SymbolicInvariants, eta, n: int) -> dict:
+    """The fourth-order pieces of c, J, Gamma, Me and U (see :class:`symflex.invariants.Invariants`)."""
+    f4 = inv.fourth
+    z3, z33 = sp.zeros(3, 1), sp.zeros(3, 3)
+    c4 = symmetric_form(f4["S4"], eta, z3)
+    J34 = symmetric_form(f4["J3"], eta, z33) + symmetric_form(f4["J4"], eta, z33)
+    Gam3 = sp.Matrix.hstack(*[symmetric_form({ij: f4["G3"][ij + (k,)] for ij in sorted_indices(n, 2)}, eta, z3)
+                              for k in range(n)])
+    Me2 = sp.Matrix(n, n, lambda i, j: symmetric_form({kl: f4["Me2"][(min(i, j), max(i, j)) + kl]
+                                                       for kl in sorted_indices(n, 2)}, eta, sp.Integer(0)))
+    U4 = symmetric_form(f4["K4"], eta, sp.Integer(0)) / 24
+    return dict(c=c4, J=J34, Gam=Gam3, Me=Me2, U=U4)
 
 
 # ---------------------------------------------------------------------------
@@ -171,12 +210,22 @@ def derive(structure: Structure) -> BodyEquations:
     J += sum((J2[(i, j)] * eta[i] * eta[j] for i in range(n) for j in range(n)), sp.zeros(3, 3))
     Gam = sp.Matrix.hstack(*[inv.alpha[:, k] + sum((inv.G[(mm, k)] * eta[mm] for mm in range(n)), sp.zeros(3, 1))
                              for k in range(n)]) if n else sp.zeros(3, 0)
+    Me = inv.Me
+    U = (eta.T * inv.K * eta)[0, 0] / 2 if n else sp.Integer(0)
+    hi = None
+    if inv.fourth is not None:   # the kinetic energy through fourth degree, the quartic strain energy
+        hi = _fourth_order_terms(inv, eta, n)
+        c += hi["c"]
+        S_eff = S_eff + hi["c"].jacobian(list(eta))
+        J += hi["J"]
+        Gam += hi["Gam"]
+        Me = Me + hi["Me"]
+        U += hi["U"]
 
     P = inv.m * v + _cross(om, c) + S_eff * etad
     H = _cross(c, v) + J * om + Gam * etad
-    p_eta = S_eff.T * v + Gam.T * om + inv.Me * etad
+    p_eta = S_eff.T * v + Gam.T * om + Me * etad
     T = (v.dot(P) + om.dot(H) + etad.dot(p_eta)) / 2  # T = 1/2 w . dT/dw, T quadratic in w
-    U = (eta.T * inv.K * eta)[0, 0] / 2 if n else sp.Integer(0)
 
     w_syms = [vfull[a] for a in kept_v] + [wfull[a] for a in kept_w] + list(etad)
     mom = sp.Matrix([P[a] for a in kept_v] + [H[a] for a in kept_w] + list(p_eta))
@@ -192,9 +241,11 @@ def derive(structure: Structure) -> BodyEquations:
     else:
         ft = F - _cross(om, P)
         fr = tau - _cross(om, H) - _cross(v, P)
-    dTdeta = sp.Matrix([sp.diff(_energy_for_modal_rows(structure, inv, v, om, etad, eta, c, S_eff, J1eta, Gam, T),
-                                 e) for e in eta])
+    dTdeta = sp.Matrix([sp.diff(_energy_for_modal_rows(structure, inv, v, om, etad, eta, c, S_eff, J1eta, Gam, T,
+                                                       hi, Me), e) for e in eta])
     fe = Q - inv.K * eta + dTdeta if n else sp.zeros(0, 1)
+    if hi is not None:
+        fe -= sp.Matrix([sp.diff(hi["U"], e) for e in eta])
     f = sp.Matrix([ft[a] for a in kept_v] + [fr[a] for a in kept_w] + list(fe)) - eta_rate
     loads = tuple([F[a] for a in kept_v] + [tau[a] for a in kept_w] + list(Q))
 
@@ -214,7 +265,7 @@ def derive(structure: Structure) -> BodyEquations:
     return eqs
 
 
-def _energy_for_modal_rows(structure, inv, v, om, etad, eta, c, S_eff, J1eta, Gam, T):
+def _energy_for_modal_rows(structure, inv, v, om, etad, eta, c, S_eff, J1eta, Gam, T, hi=None, Me=None):
     """T, or, with ``gyroscopic`` or ``centrifugal_softening`` off, T without the pieces whose eta-derivatives
     are those terms: v . (omega x c(eta)) (giving v . (omega x S_j)) and 1/2 omega . (sum J2_ij eta_i eta_j) omega
     with the linear J2 (giving the softening omega . (sum_p J2_jp eta_p) omega)."""
@@ -230,10 +281,12 @@ def _energy_for_modal_rows(structure, inv, v, om, etad, eta, c, S_eff, J1eta, Ga
     Jd = inv.J0 + J1eta
     if Jq is not None:
         Jd += sum((Jq[(i, j)] * eta[i] * eta[j] for i in range(n) for j in range(n)), sp.zeros(3, 3))
+    if hi is not None:
+        Jd += hi["J"]
     gyro = "gyroscopic" not in drop
     Pd = inv.m * v + (_cross(om, c) if gyro else sp.zeros(3, 1)) + S_eff * etad
     Hd = (_cross(c, v) if gyro else sp.zeros(3, 1)) + Jd * om + Gam * etad
-    p_eta = S_eff.T * v + Gam.T * om + inv.Me * etad
+    p_eta = S_eff.T * v + Gam.T * om + (inv.Me if Me is None else Me) * etad
     return (v.dot(Pd) + om.dot(Hd) + etad.dot(p_eta)) / 2
 
 

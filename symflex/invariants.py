@@ -7,6 +7,7 @@ masses, quadrature rules and consistent finite-element mass matrices.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +43,11 @@ class Invariants:
         1/2 integral(psi2_ij dm), so that c(eta) = c0 + S eta + sum S2_ij eta_i eta_j;
         J2 then also holds the first-order inertia change of the second-order
         shapes (this is what carries geometric stiffening).
+    S4, J3, J4, G3, Me2, K4 : optional, with fourth-order shapes psi4 (see ModalBody.fourth_order): the
+        kinetic energy kept through fourth degree in (eta, etadot), with
+        c(eta) += sum S4_ijkl eta^4, J(eta) += sum J3_ijk eta^3 + sum J4_ijkl eta^4,
+        Gamma_k(eta) += sum G3_ijk eta_i eta_j, Me(eta)_ij = Me_ij + sum Me2_ijkl eta_k eta_l,
+        and the strain energy U += 1/24 sum K4_ijkl eta^4 (THEORY.md's order counting, docs/effects.md).
     J2g : optional (n, n, 3, 3): set only when an effect set keeps the geometric-stiffening part of J2
         apart (see :mod:`symflex.effects`); J2 then holds the linear part only.
     """
@@ -58,6 +64,12 @@ class Invariants:
     K: np.ndarray
     S2: np.ndarray | None = None
     J2g: np.ndarray | None = None
+    S4: np.ndarray | None = None
+    J3: np.ndarray | None = None
+    J4: np.ndarray | None = None
+    G3: np.ndarray | None = None
+    Me2: np.ndarray | None = None
+    K4: np.ndarray | None = None
 
     @property
     def n_modes(self) -> int:
@@ -67,9 +79,62 @@ class Invariants:
     def second_order(self) -> bool:
         return self.S2 is not None
 
+    @property
+    def fourth_order(self) -> bool:
+        return self.S4 is not None
+
 
 def _sym3(a: np.ndarray) -> np.ndarray:
     return 0.5 * (a + np.swapaxes(a, -1, -2))
+
+
+def _bilinear_inertia(D: np.ndarray) -> np.ndarray:
+    """int (f . g I - (f g^T + g f^T) / 2) dm from D[..., a, b] = int f_a g_b dm."""
+    return np.trace(D, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) - _sym3(D)
+
+
+def _sym_modes(a: np.ndarray, k: int) -> np.ndarray:
+    """The mean of ``a`` over the permutations of its first ``k`` (mode) axes."""
+    perms = list(itertools.permutations(range(k)))
+    return sum(np.transpose(a, p + tuple(range(k, a.ndim))) for p in perms) / len(perms)
+
+
+def _apply_mass(Ms, F: np.ndarray) -> np.ndarray:
+    """The mass form applied along the node axis (-2) of F[..., N, 3]."""
+    if not sp.issparse(Ms):
+        return np.einsum("pq,...qb->...pb", Ms, F)
+    flat = F.reshape((-1,) + F.shape[-2:])
+    return np.stack([Ms @ f for f in flat]).reshape(F.shape)
+
+
+def _fourth_order_invariants(body: ModalBody, Ms, r: np.ndarray) -> dict:
+    """S4, J3, J4, G3, Me2, K4 (see :class:`Invariants`) for u = psi eta + 1/2 psi2 eta^2 + 1/24 psi4 eta^4,
+    after checking that the terms this order counting leaves out of the kinetic energy vanish."""
+    phi = np.asarray(body.modes, dtype=float)                 # (n, N, 3)
+    psi2 = np.asarray(body.second_order, dtype=float)         # (n, n, N, 3)
+    psi4 = np.asarray(body.fourth_order, dtype=float)         # (n, n, n, n, N, 3)
+    Mp2, Mp4 = _apply_mass(Ms, psi2), _apply_mass(Ms, psi4)
+    D12 = np.einsum("ipa,jkpb->ijkab", phi, Mp2)              # int phi_ia psi2_jkb dm
+    D22 = np.einsum("ijpa,klpb->ijklab", psi2, Mp2)           # int psi2_ija psi2_klb dm
+    C4 = np.einsum("pa,ijklpb->ijklab", r, Mp4)               # int r_a psi4_ijklb dm
+    name = body.name
+    scale = max(np.abs(D12).max(), np.abs(D22).max() * max(np.abs(r).max(), 1e-300), 1e-300)
+    for what, val in (("integral(psi . psi2 dm)", np.trace(D12, axis1=-2, axis2=-1)),
+                      ("integral(psi2 x psi2 dm)", np.einsum("abc,ijklbc->ijkla", EPS, D22)),
+                      ("integral(r x psi4 dm)", np.einsum("abc,ijklbc->ijkla", EPS, C4))):
+        if np.abs(val).max() > 1e-9 * scale * (max(np.abs(r).max(), 1.0) if "psi4" in what else 1.0):
+            raise ValueError(f"{name}: fourth-order shapes with {what} != 0 are not supported "
+                             "(only straight beams along x, bending transversally)")
+    J3 = _sym_modes(_bilinear_inertia(D12), 3)
+    J4 = _sym_modes(0.25 * _bilinear_inertia(D22) + _bilinear_inertia(C4) / 12.0, 4)
+    S4 = Mp4.sum(axis=-2) / 24.0
+    cross = np.einsum("abc,ijpb,kpc->ijka", EPS, Mp2, phi)    # int psi2_ij x phi_k dm
+    G3 = 0.5 * cross - 0.5 * (cross.transpose(1, 2, 0, 3) + cross.transpose(0, 2, 1, 3))
+    G3 = 0.5 * (G3 + G3.transpose(1, 0, 2, 3))
+    P = np.trace(D22, axis1=-2, axis2=-1)                     # int psi2_ab . psi2_cd dm
+    Me2 = 0.5 * (P.transpose(0, 2, 1, 3) + P.transpose(0, 2, 3, 1))
+    K4 = np.zeros(P.shape) if body.quartic_stiffness is None else _sym_modes(np.asarray(body.quartic_stiffness), 4)
+    return dict(S4=S4, J3=J3, J4=J4, G3=G3, Me2=Me2, K4=K4)
 
 
 def compute_invariants(body: ModalBody) -> Invariants:
@@ -116,7 +181,8 @@ def compute_invariants(body: ModalBody) -> Invariants:
     Me = body.modal_mass if body.modal_mass is not None else trD
     Me = 0.5 * (Me + Me.T)
     K = 0.5 * (body.stiffness + body.stiffness.T)
-    inv = Invariants(mass=m, c0=c0, S=S, J0=J0, J1=J1, J2=J2, alpha=alpha, G=G, Me=Me, K=K, S2=S2)
+    fourth = {} if body.fourth_order is None else _fourth_order_invariants(body, Ms, r)
+    inv = Invariants(mass=m, c0=c0, S=S, J0=J0, J1=J1, J2=J2, alpha=alpha, G=G, Me=Me, K=K, S2=S2, **fourth)
     check_invariants(inv, body.name)
     return inv
 
@@ -165,5 +231,12 @@ def kinetic_energy(inv: Invariants, v, omega, eta, etadot) -> float:
     c = inv.c0 + inv.S @ eta + (0.0 if inv.S2 is None else np.einsum("i,j,ija->a", eta, eta, inv.S2))
     J = inv.J0 + np.einsum("i,iab->ab", eta, inv.J1) + np.einsum("i,j,ijab->ab", eta, eta, inv.J2)
     Gam = inv.alpha + np.einsum("m,mka->ak", eta, inv.G)
+    Me = inv.Me
+    if inv.fourth_order:
+        c = c + np.einsum("i,j,k,l,ijkla->a", eta, eta, eta, eta, inv.S4)
+        S_eff = S_eff + 4.0 * np.einsum("i,j,k,ijkla->al", eta, eta, eta, inv.S4)
+        J = J + np.einsum("i,j,k,ijkab->ab", eta, eta, eta, inv.J3) + np.einsum("i,j,k,l,ijklab->ab", eta, eta, eta, eta, inv.J4)
+        Gam = Gam + np.einsum("i,j,ijka->ak", eta, eta, inv.G3)
+        Me = Me + np.einsum("k,l,ijkl->ij", eta, eta, inv.Me2)
     return float(0.5 * inv.mass * v @ v + v @ np.cross(omega, c) + v @ (S_eff @ etadot)
-                 + 0.5 * omega @ J @ omega + omega @ (Gam @ etadot) + 0.5 * etadot @ inv.Me @ etadot)
+                 + 0.5 * omega @ J @ omega + omega @ (Gam @ etadot) + 0.5 * etadot @ Me @ etadot)

@@ -177,22 +177,22 @@ def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
     body_t, caxes, inv = _basis(body, spec.frame, axes, path)
     report, drop = None, frozenset()
     if resolve_effects:
-        inv_lin = compute_invariants(body_t.with_(second_order=None)) if inv.second_order else inv
+        inv_lin = compute_invariants(body_t.without_stiffening()) if inv.second_order else inv
         report = resolve(scene, spec, body, inv, inv_lin)
         if report.dropped_modes:
             keep = [i for i in range(body.n_modes) if i not in report.dropped_modes]
             body_t, caxes, inv = _basis(fx.select_modes(body, keep), spec.frame, axes, path)
         if inv.second_order:
-            inv_lin = compute_invariants(body_t.with_(second_order=None))
+            inv_lin = compute_invariants(body_t.without_stiffening())
             if report.off("geometric_stiffening"):
-                body_t, inv = body_t.with_(second_order=None), inv_lin
+                body_t, inv = body_t.without_stiffening(), inv_lin
             elif report.off("inertia_variation"):       # J2 holds the geometric part only
                 inv = replace(inv, J2=inv.J2 - inv_lin.J2)
             elif report.off("centrifugal_softening"):   # J2 linear, J2g geometric (Structure.j2_split)
                 inv = replace(inv, J2=inv_lin.J2, J2g=inv.J2 - inv_lin.J2)
         drop = report.equation_drop
     structure = Structure(inv.n_modes, spec.frame, scene.planar, zero_pattern(inv), tuple(caxes),
-                          inv.second_order, drop=drop)
+                          inv.second_order, drop=drop, fourth_order=inv.fourth_order)
     damping = None
     if spec.damped and inv.n_modes:
         from .model import modal_damping

@@ -449,6 +449,22 @@ def _body(r: Reader, directory: Path, names=()) -> BodySpec:
         if src["geometric_stiffening"] and src["ends"] == "free-free":
             raise s.error("geometric_stiffening", "needs ends clamped-free or pinned-free (a root that does not "
                                                    "move axially), got ends free-free")
+        order = s.number("stiffening_order", 2, integer=True)
+        if order not in (2, 4):
+            raise s.error("stiffening_order", f"must be 2 or 4, got {order!r}")
+        if order == 4 and not src["geometric_stiffening"]:
+            raise s.error("stiffening_order", "4 needs geometric_stiffening: true")
+        if order == 4 and (len(src["planes"]) != 1 or src["axial_modes"]):
+            raise s.error("stiffening_order", f"4 is derived for inextensible bending in one plane: needs one entry "
+                                              f"in planes and axial_modes 0, got planes {list(src['planes'])} and "
+                                              f"axial_modes {src['axial_modes']}")
+        if order == 4:
+            src["stiffening_order"] = order
+        if s.has("spin"):
+            spin = s.seq("spin", length=3)
+            src["spin"] = tuple(check_number(x, f"{s.path}.spin[{i}]") for i, x in enumerate(spin))
+            if src["axial_modes"] and any(src["spin"]):
+                raise s.error("spin", "modes at a spin rate are not available together with axial_modes")
         pts = s.sub("points", {})
         src["points"] = {k: pts.number(k, min=0, max=src["length"]) for k in list(pts.data)}
         for k in src["points"]:

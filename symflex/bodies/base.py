@@ -31,12 +31,15 @@ class MaterialPoint:
         mode (for beams: the slopes), zeros where the source has none.
     second_order : optional (n, n, 3) second-order displacement psi2_ij at the
         point (see ModalBody.second_order): u = U eta + 1/2 eta^T psi2 eta.
+    fourth_order : optional (n, n, n, n, 3) fourth-order displacement psi4_ijkl at the point
+        (see ModalBody.fourth_order).
     """
 
     position: np.ndarray
     modes: np.ndarray
     rotations: np.ndarray
     second_order: np.ndarray | None = None
+    fourth_order: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,13 @@ class ModalBody:
         symmetric in (i, j): the displacement is u = sum psi_i eta_i +
         1/2 sum psi2_ij eta_i eta_j. For a beam, the axial foreshortening
         -1/2 int_0^x (v'^2 + w'^2) that gives geometric (centrifugal) stiffening.
+    fourth_order : optional (n, n, n, n, N, 3) fourth-order shapes psi4_ijkl, fully symmetric:
+        the displacement gains 1/24 sum psi4_ijkl eta_i eta_j eta_k eta_l (psi4 = d^4 u / d eta^4).
+        For an inextensible beam, the next term of the foreshortening, -1/8 int_0^x (v'^2)^2.
+        Needs ``second_order``.
+    quartic_stiffness : optional (n, n, n, n), fully symmetric: the strain energy gains
+        1/24 sum K4_ijkl eta_i eta_j eta_k eta_l (K4 = d^4 U / d eta^4; for a beam the
+        curvature's v'^2 v''^2 correction).
     source : short description of where the body came from.
     """
 
@@ -79,6 +89,8 @@ class ModalBody:
     frequencies_hz: np.ndarray | None = None
     source: str = ""
     second_order: np.ndarray | None = None
+    fourth_order: np.ndarray | None = None
+    quartic_stiffness: np.ndarray | None = None
 
     @property
     def n_modes(self) -> int:
@@ -91,6 +103,10 @@ class ModalBody:
     def with_(self, **changes) -> "ModalBody":
         """A copy with some fields replaced (the body itself is immutable)."""
         return replace(self, **changes)
+
+    def without_stiffening(self) -> "ModalBody":
+        """A copy without the second- and fourth-order shapes and the quartic stiffness (linear kinematics)."""
+        return replace(self, second_order=None, fourth_order=None, quartic_stiffness=None)
 
     def check(self) -> None:
         """Raise ValueError if the arrays are inconsistent."""
@@ -105,6 +121,15 @@ class ModalBody:
             raise ValueError(f"body {self.name!r}: modes must have shape ({n}, {N}, 3), got {self.modes.shape}")
         if self.stiffness.shape != (n, n):
             raise ValueError(f"body {self.name!r}: stiffness must be {n}x{n}, got {self.stiffness.shape}")
+        if self.fourth_order is not None:
+            if self.second_order is None:
+                raise ValueError(f"body {self.name!r}: fourth-order shapes need second-order shapes")
+            if self.fourth_order.shape != (n, n, n, n, N, 3):
+                raise ValueError(f"body {self.name!r}: fourth_order must have shape {(n, n, n, n, N, 3)}, "
+                                 f"got {self.fourth_order.shape}")
+        if self.quartic_stiffness is not None and self.quartic_stiffness.shape != (n, n, n, n):
+            raise ValueError(f"body {self.name!r}: quartic_stiffness must have shape {(n,) * 4}, "
+                             f"got {self.quartic_stiffness.shape}")
         for pname, pt in self.points.items():
             if pt.modes.shape != (n, 3) or pt.rotations.shape != (n, 3):
                 raise ValueError(f"body {self.name!r}: point {pname!r} must carry ({n}, 3) modes and rotations")

@@ -13,7 +13,9 @@ cancels for large ``b``.
 
 from __future__ import annotations
 
+import itertools
 import math
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -203,14 +205,60 @@ def _foreshortening(cat, ends, xi, L, n_gauss=24):
     return psi2
 
 
-def _tip_loaded(basis: ModalBody, n_keep: int, n_planes: int, tip_mass: float, tip_inertia: float,
-                m: float) -> ModalBody:
-    """The lowest modes of the beam carrying a tip mass and inertia, as Ritz combinations of ``basis``."""
+def _sym4(a: np.ndarray) -> np.ndarray:
+    """The mean of ``a`` over the 24 permutations of its first four axes."""
+    return sum(np.transpose(a, perm + tuple(range(4, a.ndim))) for perm in itertools.permutations(range(4))) / 24.0
+
+
+def _fourth_order(cat, ends, L, xi, w, xi_pts, T):
+    """Fourth-order shapes at the nodes and points, and the quartic stiffness, of the modes ``T``
+    (columns: combinations of the catalogue's analytic modes; one bending plane, no axial modes).
+
+    Inextensible bending in one plane, v = sum phi_i eta_i: the foreshortening's next term is
+    -1/8 int_0^x v'^4, so psi4_ijkl(x) = -3 e_x sym int_0^x v_i' v_j' v_k' v_l'; the curvature
+    v''/sqrt(1 - v'^2) adds EI/2 int v''^2 v'^2 to the strain energy, so K4_ijkl = 12 EI sym int v_i'' v_j'' v_k' v_l'.
+    """
+    EI = cat[0][5]
+    g, gw = np.polynomial.legendre.leggauss(24)
+
+    def slopes(x):                                 # (n, ...) d/dx of the kept modes at unit positions x
+        raw = np.stack([beam_shape(ends, c[2], x.ravel())[1] / L for c in cat])
+        return (T.T @ raw).reshape((T.shape[1],) + x.shape)
+
+    def psi4(x_nodes):
+        sgrid = 0.5 * x_nodes[:, None] * (g[None, :] + 1.0)
+        sw = 0.5 * L * x_nodes[:, None] * gw[None, :]           # dx weights on [0, x_q]
+        b = slopes(sgrid)                                        # (n, Nq, 24)
+        I4 = np.einsum("iqg,jqg,kqg,lqg,qg->ijklq", b, b, b, b, sw, optimize=True)
+        out = np.zeros(I4.shape + (3,))
+        out[..., 0] = -3.0 * I4                                  # already symmetric
+        return out
+
+    b = slopes(xi)
+    a = T.T @ np.stack([beam_shape(ends, c[2], xi)[2] / L**2 for c in cat])
+    K4 = 12.0 * EI * _sym4(np.einsum("iq,jq,kq,lq,q->ijkl", a, a, b, b, L * w, optimize=True))
+    return psi4(xi), psi4(np.asarray(xi_pts, dtype=float)), K4
+
+
+def _ritz(basis: ModalBody, n_keep: int, n_planes: int, tip_mass: float, tip_inertia: float,
+          spin, m: float):
+    """The lowest modes of the beam carrying a tip mass and inertia and spinning at ``spin`` (rad/s, body
+    frame, about the frame origin), as Ritz combinations of ``basis``; returns (body, T)."""
     from scipy.linalg import eigh
+
+    from ..invariants import compute_invariants
     tip = basis.points["tip"]
     Mb = np.einsum("pq,ipa,jqa->ij", basis.mass_form, basis.modes, basis.modes)
     Mr = Mb + tip_mass * tip.modes @ tip.modes.T + tip_inertia * tip.rotations @ tip.rotations.T
-    w2, T = eigh(basis.stiffness, Mr)
+    Kr = basis.stiffness
+    notes = []
+    if tip_mass or tip_inertia:
+        notes.append(f"tip mass {tip_mass:g} kg, tip inertia {tip_inertia:g} kg m^2")
+    if spin is not None:
+        # the centrifugal stiffness -Omega . J2_ij Omega (softening, plus the second-order shapes' stiffening)
+        Kr = Kr - np.einsum("a,ijab,b->ij", spin, compute_invariants(basis).J2, spin)
+        notes.append(f"spinning at [{', '.join(f'{x:g}' for x in spin)}] rad/s")
+    w2, T = eigh(0.5 * (Kr + Kr.T), Mr)
     T = T[:, : n_keep * n_planes]
     T = T / np.sqrt(np.einsum("ia,ij,ja->a", T, Mb, T) / m)       # beam's own modal mass = m again
     sgn = np.sign(np.einsum("ia,ic->ac", T, tip.modes).sum(axis=1))
@@ -223,14 +271,14 @@ def _tip_loaded(basis: ModalBody, n_keep: int, n_planes: int, tip_mass: float, t
     f = np.sqrt(np.clip(w2[: T.shape[1]], 0, None)) / (2 * np.pi)
     body = basis.with_(modes=modes, stiffness=0.5 * (T.T @ basis.stiffness @ T + (T.T @ basis.stiffness @ T).T),
                        points=pts, frequencies_hz=f, second_order=second,
-                       source=basis.source + f"; modes with tip mass {tip_mass:g} kg, tip inertia {tip_inertia:g} kg m^2")
+                       source=basis.source + "; modes with " + " and ".join(notes))
     body.check()
-    return body
+    return body, T
 
 
 def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=("y",),
               n_modes=4, axial_modes=0, points=None, n_quad=None, geometric_stiffening=False,
-              tip_mass=0.0, tip_inertia=0.0) -> ModalBody:
+              tip_mass=0.0, tip_inertia=0.0, stiffening_order=2, spin=None) -> ModalBody:
     """A uniform Euler-Bernoulli beam on the body x axis, with analytic modes.
 
     Parameters
@@ -267,6 +315,15 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
         Also return the second-order shape functions of the axial
         foreshortening, psi2_ij(x) = -e_x int_0^x (v_i' v_j' + w_i' w_j') dxi
         (clamped-free and pinned-free ends: the root does not move axially).
+    stiffening_order : {2, 4}
+        4 adds the next order of an inextensible beam's geometric nonlinearity: the fourth-order
+        foreshortening shapes -1/8 int_0^x v'^4 and the quartic strain energy EI/2 int v''^2 v'^2
+        (one bending plane, no axial modes; needs ``geometric_stiffening``).
+    spin : (3,) float, optional
+        Angular velocity (rad/s, body frame, about x = 0) at which the modes are computed: the
+        lowest modes of the spinning beam (centrifugal softening, and with ``geometric_stiffening``
+        the stiffening), as Ritz combinations of ``max(4 n, n + 16)`` analytic modes per plane, for
+        a beam that spends its time near that speed. The stiffness stays that of the beam at rest.
 
     Returns
     -------
@@ -299,15 +356,28 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
     tip_inertia = float(tip_inertia)
     if tip_mass < 0 or tip_inertia < 0 or not (math.isfinite(tip_mass) and math.isfinite(tip_inertia)):
         raise ValueError(f"tip_mass, tip_inertia: must be >= 0, got {tip_mass}, {tip_inertia}")
-    if (tip_mass or tip_inertia) and n_modes:
-        if axial_modes:
-            raise ValueError("tip_mass, tip_inertia: not available together with axial_modes")
-        basis = beam_body(name, length=length, E=E, rho=rho, A=A, Iy=Iy, Iz=Iz, ends=ends, planes=planes,
-                          n_modes=max(4 * n_modes, n_modes + 16), points=points, n_quad=n_quad,
-                          geometric_stiffening=geometric_stiffening)
-        return _tip_loaded(basis, n_modes, len(tuple(planes)) if not isinstance(planes, str) else 1,
-                           tip_mass, tip_inertia, rho * A * length)
+    if stiffening_order not in (2, 4) or isinstance(stiffening_order, bool):
+        raise ValueError(f"stiffening_order: must be 2 or 4, got {stiffening_order!r}")
+    fourth = stiffening_order == 4
+    if fourth and not geometric_stiffening:
+        raise ValueError("stiffening_order: 4 needs geometric_stiffening: true")
+    if fourth and (len(planes) != 1 or axial_modes):
+        raise ValueError(f"stiffening_order: 4 is derived for inextensible bending in one plane: needs one entry "
+                         f"in planes and axial_modes 0, got planes {list(planes)} and axial_modes {axial_modes}")
+    if spin is not None:
+        try:
+            spin = np.array([float(x) for x in spin])
+        except (TypeError, ValueError):
+            spin = np.array([math.nan])
+        if spin.shape != (3,) or not np.isfinite(spin).all():
+            raise ValueError(f"spin: must be 3 finite numbers (rad/s), got {spin!r}")
+        if not spin.any():
+            spin = None
+    ritz = bool((tip_mass or tip_inertia or spin is not None) and n_modes)
+    if ritz and axial_modes:
+        raise ValueError("tip_mass, tip_inertia, spin: not available together with axial_modes")
     axial_modes = _check_count("axial_modes", axial_modes)
+    n_basis = max(4 * n_modes, n_modes + 16) if ritz else n_modes
     planes = tuple(p for p in _PLANES if p in planes)
     if n_modes * len(planes) + axial_modes < 1:
         raise ValueError(f"n_modes, axial_modes: need at least one mode in total, got "
@@ -331,7 +401,7 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
     cat = []
     for fam, plane in enumerate(planes):
         EI = E * (Iz if plane == "y" else Iy)
-        for k in range(1, n_modes + 1):
+        for k in range(1, n_basis + 1):
             b = _root(ends, k)
             f = b * b / (2.0 * math.pi * L * L) * math.sqrt(EI / (rho * A))
             cat.append((f, _PLANES.index(plane), k, plane, b, EI))
@@ -392,7 +462,7 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
                              modes=pmodes[:, j, :].copy(), rotations=protat[:, j, :].copy())
         for j, pname in enumerate(pts)
     }
-    n_b = n_modes * len(planes)
+    n_b = n_basis * len(planes)
     second = None
     if geometric_stiffening:
         if ends == "free-free":
@@ -416,4 +486,13 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
                 f"{n_b} bending ({'+'.join(planes) or 'none'}) + {axial_modes} axial modes, {N} Gauss nodes"),
     )
     body.check()
+    T = np.eye(n)
+    if ritz:
+        body, T = _ritz(body, n_modes, len(planes), tip_mass, tip_inertia, spin, rho * A * length)
+    if fourth:
+        psi4, psi4_pts, K4 = _fourth_order(cat, ends, L, xi, w, xi_pts, T)
+        pts = {k: replace(p, fourth_order=psi4_pts[..., j, :].copy()) for j, (k, p) in enumerate(body.points.items())}
+        body = body.with_(fourth_order=psi4, quartic_stiffness=K4, points=pts,
+                          source=body.source + "; fourth-order stiffening")
+        body.check()
     return body
