@@ -58,9 +58,14 @@ L, E, RHO, AREA, INERTIA = 8.0, 6.8952e10, 2766.67, 7.2968e-5, 8.2189e-9
 TS, OS = 15.0, 4.0
 T_END, N_OUT = 20.0, 401
 BETA_L = (1.8751040687119611, 4.6940911329741745, 7.8547574382376126, 10.995540734875467)
+SCENE_FOURTH = ROOT / "examples" / "spin_up_beam_fourth_order.yaml"
 SYMFLEX_CASES = (("rk", 2), ("rk", 4), ("adams", 1e-4), ("adams", 1e-6), ("idas", 1e-6), ("idas", 1e-8))
 # the model axis: fewer modes are cheaper and, with a lower top frequency, let RK4 take one step per output
 FEWER_MODES = {2: (("rk", 1), ("rk", 2), ("adams", 1e-4)), 3: (("rk", 1), ("rk", 2), ("adams", 1e-4))}
+# and the stiffening order: (tag, scene file, text replacements, cases), 4 modes each
+FOURTH = (("4th order, ", SCENE, (("geometric_stiffening: true", "geometric_stiffening: true\n      stiffening_order: 4"),
+                                   ("name: spin_up_beam", "name: spin_up_beam_4th")), (("rk", 2), ("adams", 1e-6))),
+          ("4th order, spin modes, ", SCENE_FOURTH, (), (("rk", 2), ("rk", 4), ("adams", 1e-6), ("idas", 1e-8))))
 LEVELS = (1e-2, 3e-3, 1e-3, 1e-4)
 
 
@@ -208,21 +213,23 @@ def exudyn_run(exu, make, steps, grid, repeats, sparse=False):
 
 
 # ----------------------------------------------------------------------------- symflex
-def symflex_runs(repeats, modes=(4,)):
-    """symflex's runs: the scene's 4 modes with every integrator setting, and (``modes``) fewer modes
-    with the cheap ones; labels name the mode count when it is not 4. The last row is 4 modes."""
+def symflex_runs(repeats, modes=(4,), fourth=True):
+    """symflex's runs: the scene's 4 modes with every integrator setting, (``modes``) fewer modes and
+    (``fourth``) the fourth-order variants with the cheap ones; labels name the mode count when it is
+    not 4 and the variant. The last row is the scene's 4 modes."""
     from symflex.pipeline import build, prepare
     from symflex.run import simulate_scene
     from symflex.scene import load_scene, parse_scene
     from symflex.simulate import Options
+    variants = [(f"{nm} modes, ", SCENE, (("modes: 4", f"modes: {nm}"), ("name: spin_up_beam", f"name: spin_up_beam_{nm}modes")),
+                 FEWER_MODES[nm]) for nm in sorted(modes) if nm != 4]
+    variants += list(FOURTH if fourth else ()) + [("", SCENE, (), SYMFLEX_CASES)]
     rows = []
-    for nm in sorted(modes, reverse=False, key=lambda m: m == 4):   # 4 modes last
-        if nm == 4:
-            sc, cases, tag = load_scene(SCENE), SYMFLEX_CASES, ""
-        else:
-            text = SCENE.read_text().replace("modes: 4", f"modes: {nm}").replace("name: spin_up_beam",
-                                                                             f"name: spin_up_beam_{nm}modes")
-            sc, cases, tag = parse_scene(text, SCENE.parent), FEWER_MODES[nm], f"{nm} modes, "
+    for tag, path, subs, cases in variants:
+        text = path.read_text()
+        for a, b_ in subs:
+            text = text.replace(a, b_)
+        sc = parse_scene(text, path.parent) if subs else load_scene(path)
         prep = prepare(sc)
         b = build(prep)
         own = simulate_scene(prep, b, Options("idas", 1e-11, 1e-13)).output("tip_deflection")   # converged
@@ -250,6 +257,7 @@ def main():
     ap.add_argument("--plot", type=Path, default=None, help="write the work-precision plot (PNG) here")
     ap.add_argument("--modes", type=int, nargs="+", default=[4, 3, 2], choices=[2, 3, 4],
                     help="symflex mode counts on the model axis (4: the scene's)")
+    ap.add_argument("--no-fourth", action="store_true", help="leave out the fourth-order model variants")
     args = ap.parse_args()
     if not args.no_fast:
         sys.exudynFast = True       # Exudyn's documented switch to its fast module (no range checks)
@@ -272,7 +280,7 @@ def main():
           f"{t_ref:.1f} s), max |tip| = {np.abs(ref).max():.4f} m")
 
     # symflex
-    rows, unstiff, t_grid = symflex_runs(args.repeats, tuple(set(args.modes) | {4}))
+    rows, unstiff, t_grid = symflex_runs(args.repeats, tuple(set(args.modes) | {4}), not args.no_fourth)
     assert np.allclose(t_grid, grid)
     sym = [(label, ti, tc, float(np.abs(y - ref).max()), ie) for label, ti, tc, y, ie in rows]
 
@@ -303,21 +311,27 @@ def main():
           f"against the reference; integr. err: against symflex's own IDAS solution at rtol 1e-11 (the "
           f"integration error alone). ANCF slope offsets as {how} user functions; the most accurate ANCF run "
           f"({best[0]} elements, {best[1]} steps) is {best[3]:.2e} m from the reference.")
-    fast = [s for s in sym if s[4] <= 1e-4 and "modes," not in s[0]]
-    if fast:
-        f = min(fast, key=lambda s: s[1])
-        print(f"target integration <= 10 ms at integration error <= 1e-4 m: symflex {f[0]}, {f[1] * 1e3:.2f} ms, "
-              f"{f[4]:.1e} m: {'met' if f[1] <= 0.01 else 'NOT met'}")
-    sym4 = [s for s in sym if "modes," not in s[0]]
-    print(f"target tip error <= 1e-4 m against the reference: "
-          f"{'met' if min(s[3] for s in sym4) <= 1e-4 else 'NOT met'} by symflex's 4-mode model "
-          f"(best {min(s[3] for s in sym4):.2e} m: the model's own error, not the integrator's)")
+    sym4 = [s for s in sym if " modes," not in s[0].split("4th order")[0]]     # the 4-mode runs
+    met = [s for s in sym4 if s[3] <= 1e-4]
+    if met:
+        f = min(met, key=lambda s: s[1])
+        print(f"target: 4 modes, tip error <= 1e-4 m against the reference, integration <= 10 ms: symflex {f[0]}, "
+              f"tip error {f[3]:.2e} m in {f[1] * 1e3:.2f} ms: {'met' if f[1] <= 0.01 else 'NOT met (time)'}")
+    else:
+        print(f"target tip error <= 1e-4 m against the reference: NOT met by symflex's 4-mode models "
+              f"(best {min(s[3] for s in sym4):.2e} m)")
+    for tag in ("", "4th order, ", "4th order, spin modes, "):
+        runs = [s for s in sym4 if s[0].startswith(tag) and (tag or not s[0].startswith("4th"))
+                and (tag != "4th order, " or "spin" not in s[0])]
+        if runs:
+            print(f"  4 modes, {tag or 'second order, '}best tip error {min(s[3] for s in runs):.2e} m "
+                  f"(the model's own error, not the integrator's)")
 
-    # the same tip accuracy: the cheapest symflex configuration (integrator and mode count) meeting the level
-    floor = min(s[3] for s in sym4)
+    # the same tip accuracy: the cheapest symflex configuration (integrator and model) meeting the level
+    floor = min(s[3] for s in sym if " modes," not in s[0] and not s[0].startswith("4th"))
     print()
-    print(f"speed-up at the same tip accuracy (cheapest run meeting the level, over integrators and mode "
-          f"counts; symflex's 4-mode model is {floor:.2e} m from the reference at best):")
+    print(f"speed-up at the same tip accuracy (cheapest run meeting the level, over integrators, mode counts and "
+          f"stiffening orders; the scene's second-order 4-mode model is {floor:.2e} m from the reference at best):")
     print(f"{'tip err <=':>10s} {'symflex':>31s} {'[ms]':>6s} {'Exudyn ANCF':>20s} {'[ms]':>7s} "
           f"{'ANCF/symflex':>18s}")
     for lev in LEVELS + (floor * 1.0001,):
@@ -357,6 +371,11 @@ def plot(path, sym, ancf, floor):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(8.6, 4.4))
+    for tag, color in (("4th order, spin modes, ", "C3"), ("4th order, ", "C1")):
+        pts = [s for s in sym if s[0].startswith(tag) and (tag != "4th order, " or "spin" not in s[0])]
+        if pts:
+            ax.loglog([s[1] for s in pts], [s[3] for s in pts], "*", ms=9, color=color,
+                      label=f"symflex {tag.rstrip(', ')} (4 modes): error vs. reference")
     for j, meth in enumerate(("rk4", "adams", "idas")):
         pts = [s for s in sym if s[0].startswith(meth)]      # the 4-mode runs (fewer modes: grey below)
         mk = "o^v"[j]
@@ -364,7 +383,7 @@ def plot(path, sym, ancf, floor):
                   label=f"symflex {meth}: error vs. reference")
         ax.loglog([s[1] for s in pts], [s[4] for s in pts], mk, mfc="none", color="C0",
                   label=f"symflex {meth}: integration error only")
-    few = [s for s in sym if "modes," in s[0]]
+    few = [s for s in sym if s[0][0].isdigit()]
     if few:
         ax.loglog([s[1] for s in few], [s[3] for s in few], "D", ms=4, color="0.5",
                   label="symflex, 2 or 3 modes: error vs. reference")

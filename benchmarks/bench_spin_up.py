@@ -9,12 +9,14 @@ loop costs).
 
 The last column accounts for the integrator's own cost: its time divided by
 (residual evaluations x one compiled evaluation + Jacobian evaluations x one
-compiled Jacobian), each compiled cost measured by a mapped call of 2000
-evaluations (no Python per evaluation). RK4 evaluates the ODE 4 times a step;
+compiled Jacobian), each compiled cost measured by a small C program cycling through the reference
+trajectory (the residual and the ODE; no Python, no CasADi call) or, for the
+Jacobians, by a mapped call of 2000 evaluations. RK4 (the library's C loop
+over its compiled step) evaluates the ODE 4 times a step;
 CVODES and IDAS report their evaluations (nfevals, n_call_jacF). A ratio near
 1 means the time goes into the model, not into the integrator or Python.
 
-    python benchmarks/bench_spin_up.py [--repeats 7]
+    python benchmarks/bench_spin_up.py [--repeats 7] [--scene examples/spin_up_beam_fourth_order.yaml]
 """
 
 import argparse
@@ -32,6 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from symflex.model import initial_state  # noqa: E402
 from symflex.pipeline import build, parameter_vector, prepare  # noqa: E402
+from symflex.prune import c_time_per_evaluation  # noqa: E402
 from symflex.run import load_model, simulate_scene  # noqa: E402
 from symflex.scene import load_scene  # noqa: E402
 from symflex.simulate import Options  # noqa: E402
@@ -40,8 +43,10 @@ from symflex.simulate import Options  # noqa: E402
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--scene", type=Path, default=ROOT / "examples" / "spin_up_beam.yaml",
+                    help="a spin-up scene with a tip_deflection output (default: examples/spin_up_beam.yaml)")
     args = ap.parse_args()
-    prep = prepare(load_scene(ROOT / "examples" / "spin_up_beam.yaml"))
+    prep = prepare(load_scene(args.scene))
     b = build(prep, progress=lambda m: print(m, file=sys.stderr))
     ref = simulate_scene(prep, b, Options("idas", 1e-11, 1e-13))
     tip_ref = ref.output("tip_deflection")
@@ -68,7 +73,12 @@ def main():
     dae = model.function("dae")
     z0 = model.consistent_z(0.0, x0, p)
     nil = np.zeros(0)
-    cost = {"ode": compiled_cost(ode, [0.0, x0, nil, p, nil]), "dae": compiled_cost(dae, [0.0, x0, z0, p, nil]),
+    # ode and dae: a C program cycling through the reference trajectory (prune.c_time_per_evaluation);
+    # the Jacobians (not wrapped in the library's C API): a mapped CasADi call, its call overhead included
+    Z = np.array([model.consistent_z(t, x, p) for t, x in zip(grid, ref.x)])
+    samples = (grid, ref.x, Z)
+    cost = {"ode": c_time_per_evaluation(b, samples, p, key="ode") or compiled_cost(ode, [0.0, x0, nil, p, nil]),
+            "dae": c_time_per_evaluation(b, samples, p, key="dae") or compiled_cost(dae, [0.0, x0, z0, p, nil]),
             "jac_ode": compiled_cost(ode.jacobian(), [0.0, x0, nil, p, nil] + [np.zeros(ode.numel_out(i)) for i in range(4)]),
             "jac_dae": compiled_cost(dae.jacobian(), [0.0, x0, z0, p, nil] + [np.zeros(dae.numel_out(i)) for i in range(4)])}
 
@@ -104,9 +114,10 @@ def main():
         steps = r.stats.get("nsteps", a * (len(grid) - 1))
         rows.append((label, "-" if meth == "rk" else f"{a:g}", steps, statistics.median(ts), err,
                      ideal(meth, r.stats, steps)))
-    print(f"spin-up beam, 20 s, {len(grid)} outputs; median of {args.repeats} repeats; "
+    print(f"{prep.scene.name}, 20 s, {len(grid)} outputs; median of {args.repeats} repeats; "
           f"reference: idas rtol 1e-11 ({ref.stats['nsteps']} steps)")
-    print("compiled cost per evaluation [us]: " + ", ".join(f"{k} {v * 1e6:.2f}" for k, v in cost.items()))
+    print("compiled cost per evaluation [us] (ode, dae: in C; jac: a mapped CasADi call): "
+          + ", ".join(f"{k} {v * 1e6:.3f}" for k, v in cost.items()))
     print(f"{'integrator':40s} {'rtol':>6s} {'steps/nfev':>10s} {'time [ms]':>10s} {'tip err [m]':>12s} {'speed-up':>9s} "
           f"{'time/(evals x cost)':>20s}")
     for label, rtol, steps, t, err, ide in rows:

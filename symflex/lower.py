@@ -43,14 +43,19 @@ class Lowering:
             for a in args[1:]:
                 out = out + a
         elif e.is_Mul:
-            args = e.args
             coeff = 1.0
-            rest = []
-            for a in args:
+            factors = []
+            for a in e.args:
                 if a.is_Number:
                     coeff *= float(a)
                 else:
-                    rest.append(self._lower(a))
+                    factors.append(a)
+            # sympy orders the factors (invariant symbols, upper case, before the states): the product of all
+            # but the first is itself memoized, so a monomial in the states is built once for all its terms
+            if len(factors) > 2:
+                rest = [self._lower(factors[0]), self._lower(sp.Mul(*factors[1:], evaluate=False))]
+            else:
+                rest = [self._lower(a) for a in factors]
             out = rest[0] if rest else ca.SX(coeff)
             for a in rest[1:]:
                 out = out * a

@@ -37,6 +37,7 @@ from .scene import Scene
 
 QUAT_GAIN = 1.0        # 1/s, drift control of the quaternion norm
 BAUMGARTE = 1.0        # 1/s, Tisserand constraint stabilisation
+DIRECT_SOLVE_LIMIT = 12  # unconstrained SX systems up to this size solve M wdot = f by a written-out LDL^T
 
 
 @dataclass(frozen=True)
@@ -319,10 +320,17 @@ def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambd
         fns["constraint"] = ca.Function(f"{name}_constraint", [t, x, p], [h, Bh], ["t", "x", "p"], ["h", "B"])
     # The explicit forms solve M wdot = f numerically (sparse QR in the generated C), never symbolically:
     # a symbolic inverse grows like n^3 in code size.
-    kkt = ca.Function(f"{name}_kkt", [t, x, p], [KKT, rhs, qdot], ["t", "x", "p"], ["K", "r", "qdot"])
     tm, xm, pm = ca.MX.sym("t"), ca.MX.sym("x", x.numel()), ca.MX.sym("p", p.numel())
-    Km, rm, qdm = kkt(tm, xm, pm)
-    solm = ca.solve(Km, rm, "qr")
+    if X is ca.SX and nl == 0 and nw <= DIRECT_SOLVE_LIMIT:
+        # a small symmetric positive definite M: LDL^T written out (n^3/6 operations) costs less than the
+        # call of a sparse QR
+        direct = ca.Function(f"{name}_solve", [t, x, p], [ldl_solve(M, f), qdot], ["t", "x", "p"], ["z", "qdot"])
+        solm, qdm = direct(tm, xm, pm)
+        Km = fns["mass"](tm, xm, pm)       # (for the Jacobian below; KKT is M without constraints)
+    else:
+        kkt = ca.Function(f"{name}_kkt", [t, x, p], [KKT, rhs, qdot], ["t", "x", "p"], ["K", "r", "qdot"])
+        Km, rm, qdm = kkt(tm, xm, pm)
+        solm = ca.solve(Km, rm, "qr")
     mx_empty = ca.MX(0, 1)
     fns["ode"] = ca.Function(f"{name}_ode", [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)],
                              [ca.vertcat(qdm, solm[:nw]), mx_empty, mx_empty, mx_empty], *dae_io)
@@ -339,6 +347,25 @@ def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambd
     fns["jac_ode"] = _jacobian_signature(fns["ode"], {("ode", "x"): ca.vertcat(Jq, Jsol[:nw, :])},
                                          [tm, xm, ca.MX.sym("z", 0), pm, ca.MX.sym("u", 0)], ca.MX)
     return fns, z_names, (tm, xm, pm, solm)
+
+
+def ldl_solve(M, b):
+    """M^-1 b for a small symmetric positive definite SX matrix, by an LDL^T factorization written out
+    (no pivoting: M is a mass matrix). Structural zeros of M stay zeros of the factor where they can."""
+    n = M.shape[0]
+    L = [[None] * n for _ in range(n)]
+    d = [None] * n
+    for j in range(n):
+        d[j] = M[j, j] - sum((L[j][k] * L[j][k] * d[k] for k in range(j)), ca.SX(0))
+        for i in range(j + 1, n):
+            L[i][j] = (M[i, j] - sum((L[i][k] * L[j][k] * d[k] for k in range(j)), ca.SX(0))) / d[j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
+    xs = [None] * n
+    for i in reversed(range(n)):
+        xs[i] = y[i] / d[i] - sum((L[k][i] * xs[k] for k in range(i + 1, n)), ca.SX(0))
+    return ca.vertcat(*xs)
 
 
 def rk4_step(name, ode: ca.Function, nx: int, np_: int) -> ca.Function:

@@ -144,9 +144,10 @@ def _samples(model, result, p):
     return result.t, result.x, Z.T
 
 
-def c_time_per_evaluation(b, samples, p, seconds: float = 0.2) -> float | None:
-    """Seconds per call of the compiled DAE residual, timed by a small C program (no Python, no CasADi
-    call overhead) that cycles through the trajectory's states; None without a C compiler."""
+def c_time_per_evaluation(b, samples, p, seconds: float = 0.2, key: str = "dae") -> float | None:
+    """Seconds per call of the compiled function ``key`` (the DAE residual, or ``ode``: inputs t, x, z, p),
+    timed by a small C program (no Python, no CasADi call overhead) that cycles through the trajectory's
+    states ``samples = (t, X, Z)``; None without a C compiler."""
     import os
     import shutil
     import subprocess
@@ -157,7 +158,7 @@ def c_time_per_evaluation(b, samples, p, seconds: float = 0.2) -> float | None:
     if not cc:
         return None
     name = b.manifest["name"]
-    fn = next(f for f in b.manifest["functions"] if f["key"] == "dae")
+    fn = next(f for f in b.manifest["functions"] if f["key"] == key)
     ins = [i for i in fn["inputs"] if i["size"]]
     outs = [o for o in fn["outputs"] if o["size"]]
     t, X, Z = samples
@@ -172,7 +173,7 @@ def c_time_per_evaluation(b, samples, p, seconds: float = 0.2) -> float | None:
            f'#include "{name}_model.h"\n']
     src += [arr(i["name"], cols[i["name"]]) for i in ins]
     src += [f"static double {o['name']}_o[{o['size']}];\n" for o in outs]
-    call = f"{name}_eval_dae(" + ", ".join([f"{i['name']}_s[k % {S}]" for i in ins] + [f"{o['name']}_o" for o in outs]) + ")"
+    call = f"{name}_eval_{key}(" + ", ".join([f"{i['name']}_s[k % {S}]" for i in ins] + [f"{o['name']}_o" for o in outs]) + ")"
     src.append(
         "static double now(void) { struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); "
         "return ts.tv_sec + 1e-9 * ts.tv_nsec; }\n"

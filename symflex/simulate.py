@@ -7,6 +7,7 @@ whole output grid; the outputs are evaluated by one mapped call.
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import time
 from dataclasses import dataclass, field
@@ -147,7 +148,8 @@ def integrate(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndar
 
 def _rk_compiled(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndarray, k: int) -> SimulationResult:
     """Classical RK4 with ``k`` equal steps per output interval: the library's compiled step, repeated by
-    one CasADi mapaccum over the whole grid (no Python per step). Needs a uniform grid."""
+    the library's own C loop (``<name>_rk4_integrate``; no Python or CasADi call per step). Needs a
+    uniform grid."""
     dt = np.diff(t_grid)
     if not np.allclose(dt, dt[0], rtol=1e-12, atol=0.0):
         raise SimulationError("rk failed: the fixed-step integrator needs equally spaced output times")
@@ -155,22 +157,46 @@ def _rk_compiled(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.n
     nx = len(x0)
     n = k * (len(t_grid) - 1)
 
-    def make():
-        step = model.function("rk4")
-        X, P, H = ca.MX.sym("X", nx + 1), ca.MX.sym("P", len(p)), ca.MX.sym("H")
-        acc = ca.Function("rk_acc", [X, P, H], [ca.vertcat(step(X[:nx], X[nx], H, P), X[nx] + H)])
-        return acc.mapaccum("rk_loop", n, [0], [0])
-    loop = model.cached(("rk_loop", n), make)     # built once per step count, reused by later runs
-    arg = ca.DM(np.r_[x0, t_grid[0]])
-    tic = time.perf_counter()
-    out = np.array(loop(arg, ca.DM(p), h))
-    wall = time.perf_counter() - tic
-    if not np.all(np.isfinite(out[:, -1])):
+    driver = model.cached("rk4_integrate", lambda: _c_driver(model.library, f"{model.name}_rk4_integrate"))
+    x0 = np.ascontiguousarray(x0, dtype=float)
+    if driver is not None:       # the library's C loop over its compiled step
+        out = np.empty((len(t_grid) - 1, nx))
+        pc = np.ascontiguousarray(p, dtype=float)
+        dp = ctypes.POINTER(ctypes.c_double)
+        tic = time.perf_counter()
+        flag = driver(x0.ctypes.data_as(dp), float(t_grid[0]), h, n, k, pc.ctypes.data_as(dp), out.ctypes.data_as(dp))
+        wall = time.perf_counter() - tic
+        if flag:
+            raise SimulationError(f"rk failed: the compiled step returned {flag}")
+    else:                        # a library without the driver: one CasADi mapaccum over the compiled step
+        def make():
+            step = model.function("rk4")
+            X, P, H = ca.MX.sym("X", nx + 1), ca.MX.sym("P", len(p)), ca.MX.sym("H")
+            acc = ca.Function("rk_acc", [X, P, H], [ca.vertcat(step(X[:nx], X[nx], H, P), X[nx] + H)])
+            return acc.mapaccum("rk_loop", n, [0], [0])
+        loop = model.cached(("rk_loop", n), make)     # built once per step count, reused by later runs
+        tic = time.perf_counter()
+        res = np.array(loop(ca.DM(np.r_[x0, t_grid[0]]), ca.DM(p), h))
+        wall = time.perf_counter() - tic
+        out = res[:nx, k - 1::k].T
+    if not np.all(np.isfinite(out)) or np.abs(out).max(initial=0.0) > 1e100:
         raise SimulationError("rk failed: the state became infinite or NaN (the step is too large for the "
                               "stiffest mode; raise simulation.rk_steps)")
-    xs = np.vstack([np.asarray(x0, dtype=float).reshape(1, -1), out[:nx, k - 1::k].T])
+    xs = np.vstack([x0.reshape(1, -1), out])
     stats = {"method": "rk", "nsteps": n, "nfevals": 4 * n, "success": True, "wall_time_s": wall}
     return SimulationResult(t_grid, xs, evaluate_outputs(model, t_grid, xs, p), model.layout, stats)
+
+
+def _c_driver(library: str, symbol: str):
+    """The library's C integration loop (see templates/model.h.j2) through ctypes, or None if it has none."""
+    try:
+        fn = getattr(ctypes.CDLL(library), symbol)
+    except (OSError, AttributeError):
+        return None
+    dp = ctypes.POINTER(ctypes.c_double)
+    fn.argtypes = [dp, ctypes.c_double, ctypes.c_double, ctypes.c_long, ctypes.c_long, dp, dp]
+    fn.restype = ctypes.c_int
+    return fn
 
 
 def evaluate_outputs(model: LoadedModel, t_grid: np.ndarray, xs: np.ndarray, p: np.ndarray) -> np.ndarray:

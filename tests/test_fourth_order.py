@@ -178,20 +178,20 @@ def reference():
     return t, ref_model.tip_deflection(t, n_segments=80, extrapolate=True)
 
 
-def _spin_up(extra: str):
-    text = (ROOT / "examples" / "spin_up_beam.yaml").read_text()
+def _spin_up(example: str, extra: str = ""):
+    text = (ROOT / "examples" / f"{example}.yaml").read_text()
     text = text.replace("      geometric_stiffening: true\n", "      geometric_stiffening: true\n" + extra)
     return run_scene(parse_scene(text, ROOT / "examples"), out=None).result
 
 
-@pytest.mark.parametrize("extra, bound", [
-    ("", 9e-4),                                                   # measured 7.9e-4: second order
-    ("      stiffening_order: 4\n", 1.3e-4),                      # measured 1.06e-4
-    ("      stiffening_order: 4\n      spin: [0, 0, 3.0]\n", 5e-5),   # measured 2.5e-5
+@pytest.mark.parametrize("example, extra, bound", [
+    ("spin_up_beam", "", 9e-4),                                       # measured 7.9e-4: second order
+    ("spin_up_beam", "      stiffening_order: 4\n", 1.3e-4),          # measured 1.06e-4
+    ("spin_up_beam_fourth_order", "", 5e-5),                          # measured 2.5e-5, modes at 3 rad/s
 ])
-def test_spin_up_tip_error_against_the_reference(reference, extra, bound):
+def test_spin_up_tip_error_against_the_reference(reference, example, extra, bound):
     t, tip_ref = reference
-    res = _spin_up(extra)
+    res = _spin_up(example, extra)
     np.testing.assert_allclose(res.t, t)
     err = np.abs(res.output("tip_deflection") - tip_ref).max()
     assert err < bound

@@ -83,3 +83,22 @@ def test_finite_difference_jacobians_give_the_same_motion(tmp_path):
         a = simulate_scene(p_fd, b_fd, Options(m, 1e-8, 1e-10)).output("tip_deflection")
         c = simulate_scene(p_sym, b_sym, Options(m, 1e-8, 1e-10)).output("tip_deflection")
         assert np.abs(a - c).max() < 1e-6
+
+
+def test_c_rk_loop_is_the_casadi_loop_over_the_same_step(beam, monkeypatch):
+    """The library's C loop (<name>_rk4_integrate) and CasADi's mapaccum over the exported step give the
+    same trajectory (to rounding), and runs use the C loop when the library has it."""
+    import symflex.simulate as sim
+    from symflex.run import load_model
+    prep, b = beam
+    opt = Options("rk", rk_steps=3)
+    with_c = simulate_scene(prep, b, opt)
+    assert load_model(b).cached("rk4_integrate", lambda: None) is not None
+    fresh = sim.LoadedModel(b.library, b.manifest["name"], load_model(b).layout)
+    monkeypatch.setattr(sim, "_c_driver", lambda library, symbol: None)
+    from symflex.pipeline import parameter_vector
+    from symflex.run import initial_x
+    x0 = initial_x(prep.scene, fresh.layout)
+    without = sim.integrate(fresh, x0, parameter_vector(prep, fresh.layout), with_c.t, opt)
+    assert fresh.cached("rk4_integrate", lambda: "x") is None
+    np.testing.assert_allclose(without.x, with_c.x, rtol=0, atol=1e-12 * np.abs(with_c.x).max())

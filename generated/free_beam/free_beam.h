@@ -32,9 +32,9 @@ const casadi_int* free_beam_accel_sparsity_out(casadi_int i);
 int free_beam_accel_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int free_beam_accel_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define free_beam_accel_SZ_ARG 6
-#define free_beam_accel_SZ_RES 4
+#define free_beam_accel_SZ_RES 3
 #define free_beam_accel_SZ_IW 0
-#define free_beam_accel_SZ_W 250
+#define free_beam_accel_SZ_W 65
 int free_beam_dae(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int free_beam_dae_checkout(void);
 void free_beam_dae_release(int mem);
@@ -104,7 +104,7 @@ const casadi_int* jac_free_beam_ode_sparsity_out(casadi_int i);
 int jac_free_beam_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int jac_free_beam_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define jac_free_beam_ode_SZ_ARG 13
-#define jac_free_beam_ode_SZ_RES 23
+#define jac_free_beam_ode_SZ_RES 22
 #define jac_free_beam_ode_SZ_IW 22
 #define jac_free_beam_ode_SZ_W 1371
 int free_beam_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
@@ -140,9 +140,9 @@ const casadi_int* free_beam_ode_sparsity_out(casadi_int i);
 int free_beam_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int free_beam_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define free_beam_ode_SZ_ARG 8
-#define free_beam_ode_SZ_RES 7
+#define free_beam_ode_SZ_RES 6
 #define free_beam_ode_SZ_IW 0
-#define free_beam_ode_SZ_W 261
+#define free_beam_ode_SZ_W 76
 int free_beam_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int free_beam_outputs_checkout(void);
 void free_beam_outputs_release(int mem);
@@ -176,9 +176,9 @@ const casadi_int* free_beam_rk4_sparsity_out(casadi_int i);
 int free_beam_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int free_beam_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define free_beam_rk4_SZ_ARG 12
-#define free_beam_rk4_SZ_RES 8
+#define free_beam_rk4_SZ_RES 7
 #define free_beam_rk4_SZ_IW 0
-#define free_beam_rk4_SZ_W 418
+#define free_beam_rk4_SZ_W 233
 void free_beam_casadi_version(int* major, int* minor, int* patch);
 int free_beam_casadi_int_size(void);
 int free_beam_casadi_real_size(void);

@@ -40,6 +40,13 @@ int free_beam_eval_outputs(const double *t, const double *x, const double *p, do
 /* free_beam_rk4: x[21], t[1], h[1], p[51] -> x_next[21] */
 int free_beam_eval_rk4(const double *x, const double *t, const double *h, const double *p, double *x_next);
 
+/* free_beam_rk4_integrate: n_steps classical Runge-Kutta steps of size h from x0 at t0
+ * (free_beam_rk4 repeated in C); after every stride-th step the state is written to out
+ * (n_steps / stride rows of FREE_BEAM_NX, row-major). Returns 0, or the flag of the failing step.
+ * Static work memory: not re-entrant. */
+int free_beam_rk4_integrate(const double *x0, double t0, double h, long n_steps, long stride,
+                             const double *p, double *out);
+
 #ifdef __cplusplus
 }
 #endif

@@ -102,6 +102,65 @@ extern "C" {
 
 casadi_real casadi_sq(casadi_real x) { return x*x;}
 
+void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+  casadi_int i;
+  if (y) {
+    if (x) {
+      for (i=0; i<n; ++i) *y++ = *x++;
+    } else {
+      for (i=0; i<n; ++i) *y++ = 0.;
+    }
+  }
+}
+
+void casadi_trans(const casadi_real* x, const casadi_int* sp_x, casadi_real* y,
+    const casadi_int* sp_y, casadi_int* tmp) {
+  casadi_int ncol_x, nnz_x, ncol_y, k;
+  const casadi_int* row_x, *colind_y;
+  ncol_x = sp_x[1];
+  nnz_x = sp_x[2 + ncol_x];
+  row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2;
+  for (k=0; k<ncol_y; ++k) tmp[k] = colind_y[k];
+  for (k=0; k<nnz_x; ++k) {
+    y[tmp[row_x[k]]++] = x[k];
+  }
+}
+
+void casadi_clear(casadi_real* x, casadi_int n) {
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = 0;
+  }
+}
+
+#define CASADI_CAST(x,y) ((x) y)
+
+void casadi_densify(const casadi_real* x, const casadi_int* sp_x, casadi_real* y, casadi_int tr) {
+  casadi_int nrow_x, ncol_x, i, el;
+  const casadi_int *colind_x, *row_x;
+  if (!y) return;
+  nrow_x = sp_x[0]; ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x+ncol_x+3;
+  casadi_clear(y, nrow_x*ncol_x);
+  if (!x) return;
+  if (tr) {
+    for (i=0; i<ncol_x; ++i) {
+      for (el=colind_x[i]; el!=colind_x[i+1]; ++el) {
+        y[i + row_x[el]*ncol_x] = CASADI_CAST(casadi_real, *x++);
+      }
+    }
+  } else {
+    for (i=0; i<ncol_x; ++i) {
+      for (el=colind_x[i]; el!=colind_x[i+1]; ++el) {
+        y[row_x[el]] = CASADI_CAST(casadi_real, *x++);
+      }
+      y += nrow_x;
+    }
+  }
+}
+
 casadi_real casadi_if_else(casadi_real c, casadi_real x, casadi_real y) { return c!=0 ? x : y;}
 
 void casadi_scal(casadi_int n, casadi_real alpha, casadi_real* x) {
@@ -115,13 +174,6 @@ casadi_real casadi_dot(casadi_int n, const casadi_real* x, const casadi_real* y)
   casadi_real r = 0;
   for (i=0; i<n; ++i) r += *x++ * *y++;
   return r;
-}
-
-void casadi_clear(casadi_real* x, casadi_int n) {
-  casadi_int i;
-  if (x) {
-    for (i=0; i<n; ++i) *x++ = 0;
-  }
 }
 
 casadi_real casadi_house(casadi_real* v, casadi_real* beta, casadi_int nv) {
@@ -287,58 +339,6 @@ void casadi_qr_colcomb(casadi_real* v, const casadi_real* nz_r, const casadi_int
   casadi_scal(ncol, 1./sqrt(casadi_dot(ncol, v, v)), v);
 }
 
-void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
-  casadi_int i;
-  if (y) {
-    if (x) {
-      for (i=0; i<n; ++i) *y++ = *x++;
-    } else {
-      for (i=0; i<n; ++i) *y++ = 0.;
-    }
-  }
-}
-
-void casadi_trans(const casadi_real* x, const casadi_int* sp_x, casadi_real* y,
-    const casadi_int* sp_y, casadi_int* tmp) {
-  casadi_int ncol_x, nnz_x, ncol_y, k;
-  const casadi_int* row_x, *colind_y;
-  ncol_x = sp_x[1];
-  nnz_x = sp_x[2 + ncol_x];
-  row_x = sp_x + 2 + ncol_x+1;
-  ncol_y = sp_y[1];
-  colind_y = sp_y+2;
-  for (k=0; k<ncol_y; ++k) tmp[k] = colind_y[k];
-  for (k=0; k<nnz_x; ++k) {
-    y[tmp[row_x[k]]++] = x[k];
-  }
-}
-
-#define CASADI_CAST(x,y) ((x) y)
-
-void casadi_densify(const casadi_real* x, const casadi_int* sp_x, casadi_real* y, casadi_int tr) {
-  casadi_int nrow_x, ncol_x, i, el;
-  const casadi_int *colind_x, *row_x;
-  if (!y) return;
-  nrow_x = sp_x[0]; ncol_x = sp_x[1];
-  colind_x = sp_x+2; row_x = sp_x+ncol_x+3;
-  casadi_clear(y, nrow_x*ncol_x);
-  if (!x) return;
-  if (tr) {
-    for (i=0; i<ncol_x; ++i) {
-      for (el=colind_x[i]; el!=colind_x[i+1]; ++el) {
-        y[i + row_x[el]*ncol_x] = CASADI_CAST(casadi_real, *x++);
-      }
-    }
-  } else {
-    for (i=0; i<ncol_x; ++i) {
-      for (el=colind_x[i]; el!=colind_x[i+1]; ++el) {
-        y[row_x[el]] = CASADI_CAST(casadi_real, *x++);
-      }
-      y += nrow_x;
-    }
-  }
-}
-
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void two_mass_casadi_version(int* major, int* minor, int* patch) { (void)major; (void)minor; (void)patch;
   *major = 3;
@@ -348,63 +348,63 @@ CASADI_SYMBOL_EXPORT void two_mass_casadi_version(int* major, int* minor, int* p
 CASADI_SYMBOL_EXPORT int two_mass_casadi_int_size(void) { return (int) sizeof(casadi_int); }
 CASADI_SYMBOL_EXPORT int two_mass_casadi_real_size(void) { return (int) sizeof(casadi_real); }
 
-static const casadi_int casadi_s0[4] = {0, 1, 2, 3};
-static const casadi_int casadi_s1[23] = 
-  {4, 4, 0, 4, 8, 12, 16, 0,
-  1, 2, 3, 0, 1, 2, 3, 0,
-  1, 2, 3, 0, 1, 2, 3};
-static const casadi_int casadi_s2[17] = 
-  {4, 4, 0, 4, 7, 9, 10, 0,
-  1, 2, 3, 1, 2, 3, 2, 3,
-  3};
-static const casadi_int casadi_s3[17] = 
-  {4, 4, 0, 1, 3, 6, 10, 0,
-  0, 1, 0, 1, 2, 0, 1, 2,
-  3};
-static const casadi_int casadi_s4[3] = {1, 1, 1};
-static const casadi_int casadi_s5[3] = {8, 1, 1};
-static const casadi_int casadi_s6[3] = {27, 1, 1};
-static const casadi_int casadi_s7[3] = {4, 1, 1};
-static const casadi_int casadi_s8[3] = {0, 1, 1};
-static const casadi_int casadi_s9[4] = {8, 1, 0, 0};
-static const casadi_int casadi_s10[4] = {4, 1, 0, 0};
-static const casadi_int casadi_s11[19] = 
+static const casadi_int casadi_s0[3] = {1, 1, 1};
+static const casadi_int casadi_s1[3] = {8, 1, 1};
+static const casadi_int casadi_s2[3] = {27, 1, 1};
+static const casadi_int casadi_s3[3] = {4, 1, 1};
+static const casadi_int casadi_s4[3] = {0, 1, 1};
+static const casadi_int casadi_s5[4] = {8, 1, 0, 0};
+static const casadi_int casadi_s6[4] = {4, 1, 0, 0};
+static const casadi_int casadi_s7[19] = 
   {8, 8, 0, 0, 0, 2, 2, 4,
   6, 7, 8, 0, 1, 0, 1, 0,
   1, 2, 3};
-static const casadi_int casadi_s12[11] = 
+static const casadi_int casadi_s8[11] = 
   {8, 4, 0, 1, 2, 3, 4, 4,
   5, 6, 7};
-static const casadi_int casadi_s13[30] = 
+static const casadi_int casadi_s9[30] = 
   {8, 27, 0, 0, 0, 0, 0, 0,
   0, 0, 0, 0, 0, 0, 0, 0,
   0, 0, 0, 0, 0, 0, 0, 0,
   0, 0, 0, 0, 0, 0};
-static const casadi_int casadi_s14[3] = {8, 0, 1};
-static const casadi_int casadi_s15[20] = 
+static const casadi_int casadi_s10[3] = {8, 0, 1};
+static const casadi_int casadi_s11[20] = 
   {4, 8, 0, 0, 0, 0, 2, 3,
   4, 8, 9, 2, 3, 1, 0, 0,
   1, 2, 3, 2};
-static const casadi_int casadi_s16[11] = 
+static const casadi_int casadi_s12[11] = 
   {4, 4, 0, 1, 2, 3, 4, 0,
   1, 2, 3};
-static const casadi_int casadi_s17[30] = 
+static const casadi_int casadi_s13[30] = 
   {4, 27, 0, 0, 0, 0, 0, 0,
   0, 0, 0, 0, 0, 0, 0, 0,
   0, 0, 0, 0, 0, 0, 0, 0,
   0, 0, 0, 0, 0, 0};
-static const casadi_int casadi_s18[3] = {4, 0, 1};
-static const casadi_int casadi_s19[3] = {0, 8, 1};
-static const casadi_int casadi_s20[3] = {0, 4, 1};
-static const casadi_int casadi_s21[3] = {0, 27, 1};
-static const casadi_int casadi_s22[3] = {0, 0, 1};
-static const casadi_int casadi_s23[15] = 
+static const casadi_int casadi_s14[3] = {4, 0, 1};
+static const casadi_int casadi_s15[3] = {0, 8, 1};
+static const casadi_int casadi_s16[3] = {0, 4, 1};
+static const casadi_int casadi_s17[3] = {0, 27, 1};
+static const casadi_int casadi_s18[3] = {0, 0, 1};
+static const casadi_int casadi_s19[15] = 
   {8, 4, 0, 3, 6, 7, 8, 2,
   4, 5, 2, 4, 5, 6, 7};
-static const casadi_int casadi_s24[19] = 
+static const casadi_int casadi_s20[19] = 
   {4, 8, 0, 0, 0, 2, 2, 4,
   6, 7, 8, 0, 1, 0, 1, 0,
   1, 2, 3};
+static const casadi_int casadi_s21[4] = {0, 1, 2, 3};
+static const casadi_int casadi_s22[23] = 
+  {4, 4, 0, 4, 8, 12, 16, 0,
+  1, 2, 3, 0, 1, 2, 3, 0,
+  1, 2, 3, 0, 1, 2, 3};
+static const casadi_int casadi_s23[17] = 
+  {4, 4, 0, 4, 7, 9, 10, 0,
+  1, 2, 3, 1, 2, 3, 2, 3,
+  3};
+static const casadi_int casadi_s24[17] = 
+  {4, 4, 0, 1, 3, 6, 10, 0,
+  0, 1, 0, 1, 2, 0, 1, 2,
+  3};
 static const casadi_int casadi_s25[51] = 
   {8, 8, 0, 4, 8, 14, 18, 24,
   30, 35, 40, 4, 5, 6, 7, 4,
@@ -426,112 +426,84 @@ static const casadi_int casadi_s27[3] = {4, 4, 1};
 static const casadi_real casadi_zeros[27] = 
   {0.};
 
-/* two_mass_kkt:(t,x[8],p[27])->(K[4x4],r[4],qdot[4]) */
+/* two_mass_solve:(t,x[8],p[27])->(z[4],qdot[4]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
-  a0=arg[2]? arg[2][0] : 0;
-  if (res[0]!=0) res[0][0]=a0;
-  a1=0.;
-  if (res[0]!=0) res[0][1]=a1;
-  if (res[0]!=0) res[0][2]=a1;
-  if (res[0]!=0) res[0][3]=a1;
-  if (res[0]!=0) res[0][4]=a1;
-  if (res[0]!=0) res[0][5]=a0;
-  if (res[0]!=0) res[0][6]=a1;
-  if (res[0]!=0) res[0][7]=a1;
-  if (res[0]!=0) res[0][8]=a1;
-  if (res[0]!=0) res[0][9]=a1;
-  a2=arg[2]? arg[2][2] : 0;
-  a3=arg[2]? arg[2][4] : 0;
-  a4=arg[1]? arg[1][3] : 0;
-  a5=(a3*a4);
-  a2=(a2+a5);
-  a5=arg[2]? arg[2][6] : 0;
-  a6=casadi_sq(a4);
-  a6=(a5*a6);
-  a2=(a2+a6);
-  if (res[0]!=0) res[0][10]=a2;
-  if (res[0]!=0) res[0][11]=a1;
-  if (res[0]!=0) res[0][12]=a1;
-  if (res[0]!=0) res[0][13]=a1;
-  if (res[0]!=0) res[0][14]=a1;
-  a1=arg[2]? arg[2][7] : 0;
-  if (res[0]!=0) res[0][15]=a1;
-  a1=arg[1]? arg[1][6] : 0;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
+  a0=arg[1]? arg[1][6] : 0;
+  a1=arg[1]? arg[1][5] : 0;
   a2=(a0*a1);
-  a6=arg[1]? arg[1][5] : 0;
-  a2=(a2*a6);
-  if (res[1]!=0) res[1][0]=a2;
-  a0=(a0*a1);
+  if (res[0]!=0) res[0][0]=a2;
   a2=arg[1]? arg[1][4] : 0;
-  a0=(a0*a2);
-  a0=(-a0);
-  if (res[1]!=0) res[1][1]=a0;
-  a0=arg[1]? arg[1][7] : 0;
-  a7=(a0*a1);
+  a3=(a0*a2);
+  a3=(-a3);
+  if (res[0]!=0) res[0][1]=a3;
+  a3=arg[1]? arg[1][7] : 0;
+  a4=arg[2]? arg[2][4] : 0;
+  a5=arg[2]? arg[2][6] : 0;
+  a6=arg[1]? arg[1][3] : 0;
+  a7=(a5*a6);
+  a7=(2.*a7);
+  a7=(a4+a7);
+  a8=(a0*a7);
+  a8=(a3*a8);
+  a9=arg[2]? arg[2][2] : 0;
+  a4=(a4*a6);
+  a9=(a9+a4);
+  a4=casadi_sq(a6);
   a5=(a5*a4);
-  a5=(2.*a5);
-  a3=(a3+a5);
-  a7=(a7*a3);
-  a7=(-a7);
-  if (res[1]!=0) res[1][2]=a7;
-  a7=5.0000000000000000e-01;
-  a5=casadi_sq(a1);
-  a5=(a5*a3);
-  a7=(a7*a5);
-  a5=arg[2]? arg[2][8] : 0;
-  a5=(a5*a4);
+  a9=(a9+a5);
+  a8=(a8/a9);
+  a8=(-a8);
+  if (res[0]!=0) res[0][2]=a8;
+  a8=5.0000000000000000e-01;
+  a9=casadi_sq(a0);
+  a9=(a9*a7);
+  a8=(a8*a9);
+  a9=arg[2]? arg[2][8] : 0;
+  a9=(a9*a6);
+  a8=(a8-a9);
+  a9=arg[2]? arg[2][7] : 0;
+  a8=(a8/a9);
+  if (res[0]!=0) res[0][3]=a8;
+  a8=1.;
+  a9=arg[1]? arg[1][2] : 0;
+  a6=cos(a9);
+  a6=(a8-a6);
+  a7=(a8-a6);
+  a7=(a7*a2);
+  a9=sin(a9);
+  a5=(a9*a1);
   a7=(a7-a5);
-  if (res[1]!=0) res[1][3]=a7;
-  a7=1.;
-  a5=arg[1]? arg[1][2] : 0;
-  a4=cos(a5);
-  a4=(a7-a4);
-  a3=(a7-a4);
-  a3=(a3*a2);
-  a5=sin(a5);
-  a8=(a5*a6);
-  a3=(a3-a8);
-  if (res[2]!=0) res[2][0]=a3;
-  a5=(a5*a2);
-  a7=(a7-a4);
-  a7=(a7*a6);
-  a5=(a5+a7);
-  if (res[2]!=0) res[2][1]=a5;
-  if (res[2]!=0) res[2][2]=a1;
-  if (res[2]!=0) res[2][3]=a0;
+  if (res[1]!=0) res[1][0]=a7;
+  a9=(a9*a2);
+  a8=(a8-a6);
+  a8=(a8*a1);
+  a9=(a9+a8);
+  if (res[1]!=0) res[1][1]=a9;
+  if (res[1]!=0) res[1][2]=a0;
+  if (res[1]!=0) res[1][3]=a3;
   return 0;
 }
 
 /* two_mass_accel:(t,x[8],p[27])->(z[4]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, **res1=res+1, *rr, w0, *w3=w+32, *w4=w+48;
-  const casadi_real **arg1=arg+3, *ss, *wr1, *wr2;
+  casadi_real **res1=res+1, w0, *w3=w+10;
+  const casadi_real **arg1=arg+3, *wr1, *wr2;
   /* #0: @0 = input[0][0] */
   w0 = arg[0] ? arg[0][0] : 0;
   /* #1: @1 = input[1][0] */
   wr1 = arg[1] ? arg[1] : casadi_zeros;
   /* #2: @2 = input[2][0] */
   wr2 = arg[2] ? arg[2] : casadi_zeros;
-  /* #3: {@3, @4, NULL} = two_mass_kkt(@0, @1, @2) */
+  /* #3: {@3, NULL} = two_mass_solve(@0, @1, @2) */
   arg1[0]=(&w0);
   arg1[1]=wr1;
   arg1[2]=wr2;
   res1[0]=w3;
-  res1[1]=w4;
-  res1[2]=0;
+  res1[1]=0;
   if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
-  /* #4: @4 = (@3\@4) */
-  rr = w4;
-  ss = w3;
-  qr_v = w;
-  qr_r = w+10;
-  qr_beta = w+20;
-  qr_w = w+24;
-  casadi_qr(casadi_s1, ss, qr_w, casadi_s2, qr_v, casadi_s3, qr_r, qr_beta, casadi_s0, casadi_s0);
-  casadi_qr_solve(rr, 1, 0, casadi_s2, qr_v, casadi_s3, qr_r, qr_beta, casadi_s0, casadi_s0, qr_w);
-  /* #5: output[0][0] = @4 */
-  casadi_copy(w4, 4, res[0]);
+  /* #4: output[0][0] = @3 */
+  casadi_copy(w3, 4, res[0]);
   return 0;
 }
 
@@ -580,39 +552,39 @@ CASADI_SYMBOL_EXPORT const char* two_mass_accel_name_out(casadi_int i) { (void)i
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_accel_sparsity_in(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s5;
-    case 2: return casadi_s6;
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_accel_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_accel_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 6;
-  if (sz_res) *sz_res = 4;
+  if (sz_res) *sz_res = 3;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 52;
+  if (sz_w) *sz_w = 14;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_accel_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 52*sizeof(casadi_real);
+  if (sz_w) *sz_w = 14*sizeof(casadi_real);
   return 0;
 }
 
 /* two_mass_dae:(t,x[8],z[4],p[27],u[0])->(ode[8],alg[4],quad[0],zero[0]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=1.;
   a1=arg[1]? arg[1][2] : 0;
   a2=cos(a1);
@@ -644,12 +616,12 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][7]=a7;
   a8=arg[3]? arg[3][0] : 0;
   a2=(a8*a2);
-  a9=(a8*a1);
-  a9=(a9*a5);
-  a2=(a2-a9);
+  a5=(a1*a5);
+  a5=(a8*a5);
+  a2=(a2-a5);
   if (res[1]!=0) res[1][0]=a2;
   a3=(a8*a3);
-  a8=(a8*a1);
+  a4=(a1*a4);
   a8=(a8*a4);
   a3=(a3+a8);
   if (res[1]!=0) res[1][1]=a3;
@@ -659,15 +631,15 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a2=(a8*a4);
   a3=(a3+a2);
   a2=arg[3]? arg[3][6] : 0;
-  a9=casadi_sq(a4);
-  a9=(a2*a9);
-  a3=(a3+a9);
+  a5=casadi_sq(a4);
+  a5=(a2*a5);
+  a3=(a3+a5);
   a3=(a3*a6);
-  a0=(a0*a1);
   a2=(a2*a4);
   a2=(2.*a2);
   a8=(a8+a2);
-  a0=(a0*a8);
+  a2=(a1*a8);
+  a0=(a0*a2);
   a3=(a3+a0);
   if (res[1]!=0) res[1][2]=a3;
   a3=arg[3]? arg[3][7] : 0;
@@ -734,21 +706,21 @@ CASADI_SYMBOL_EXPORT const char* two_mass_dae_name_out(casadi_int i) { (void)i;
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_dae_sparsity_in(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s5;
-    case 2: return casadi_s7;
-    case 3: return casadi_s6;
-    case 4: return casadi_s8;
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s3;
+    case 3: return casadi_s2;
+    case 4: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_dae_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s7;
-    case 2: return casadi_s8;
-    case 3: return casadi_s8;
+    case 0: return casadi_s1;
+    case 1: return casadi_s3;
+    case 2: return casadi_s4;
+    case 3: return casadi_s4;
     default: return 0;
   }
 }
@@ -774,24 +746,24 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a0, a1, a2, a3, a4;
   a0=arg[2]? arg[2][0] : 0;
   a1=arg[1]? arg[1][6] : 0;
-  a2=(a0*a1);
-  a3=arg[1]? arg[1][5] : 0;
-  a2=(a2*a3);
+  a2=arg[1]? arg[1][5] : 0;
+  a2=(a1*a2);
+  a2=(a0*a2);
   if (res[0]!=0) res[0][0]=a2;
-  a0=(a0*a1);
   a2=arg[1]? arg[1][4] : 0;
+  a2=(a1*a2);
   a0=(a0*a2);
   a0=(-a0);
   if (res[0]!=0) res[0][1]=a0;
   a0=arg[1]? arg[1][7] : 0;
-  a0=(a0*a1);
   a2=arg[2]? arg[2][4] : 0;
   a3=arg[2]? arg[2][6] : 0;
   a4=arg[1]? arg[1][3] : 0;
   a3=(a3*a4);
   a3=(2.*a3);
   a2=(a2+a3);
-  a0=(a0*a2);
+  a3=(a1*a2);
+  a0=(a0*a3);
   a0=(-a0);
   if (res[0]!=0) res[0][2]=a0;
   a0=5.0000000000000000e-01;
@@ -850,16 +822,16 @@ CASADI_SYMBOL_EXPORT const char* two_mass_force_name_out(casadi_int i) { (void)i
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_force_sparsity_in(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s5;
-    case 2: return casadi_s6;
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_force_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s3;
     default: return 0;
   }
 }
@@ -924,53 +896,53 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a5=(a5*a6);
   a6=arg[1]? arg[1][7] : 0;
   a7=arg[1]? arg[1][6] : 0;
-  a8=(a6*a7);
-  a9=(2.*a1);
-  a8=(a8*a9);
-  a5=(a5+a8);
+  a8=(2.*a1);
+  a9=(a7*a8);
+  a9=(a6*a9);
+  a5=(a5+a9);
   if (res[6]!=0) res[6][0]=a5;
   a5=5.0000000000000000e-01;
-  a8=casadi_sq(a7);
-  a8=(a8*a9);
-  a8=(a5*a8);
-  a9=arg[3]? arg[3][8] : 0;
-  a8=(a8-a9);
-  a8=(-a8);
-  if (res[6]!=0) res[6][1]=a8;
-  a8=arg[3]? arg[3][0] : 0;
-  a9=(a8*a7);
-  if (res[6]!=0) res[6][2]=a9;
-  a9=(a8*a7);
+  a9=casadi_sq(a7);
+  a9=(a9*a8);
+  a9=(a5*a9);
+  a8=arg[3]? arg[3][8] : 0;
+  a9=(a9-a8);
   a9=(-a9);
-  if (res[6]!=0) res[6][3]=a9;
-  a4=(a4*a8);
+  if (res[6]!=0) res[6][1]=a9;
+  a9=arg[3]? arg[3][0] : 0;
+  a8=(a9*a7);
+  if (res[6]!=0) res[6][2]=a8;
+  a8=(a9*a7);
+  a8=(-a8);
+  if (res[6]!=0) res[6][3]=a8;
+  a4=(a9*a4);
   a4=(-a4);
   if (res[6]!=0) res[6][4]=a4;
-  a0=(a0*a8);
+  a0=(a9*a0);
   if (res[6]!=0) res[6][5]=a0;
   a0=(a1*a3);
   a0=(2.*a0);
   a0=(a2+a0);
-  a6=(a0*a6);
+  a6=(a6*a0);
   if (res[6]!=0) res[6][6]=a6;
   a6=(2.*a7);
   a6=(a0*a6);
   a5=(a5*a6);
   a5=(-a5);
   if (res[6]!=0) res[6][7]=a5;
-  a0=(a0*a7);
-  if (res[6]!=0) res[6][8]=a0;
-  if (res[7]!=0) res[7][0]=a8;
-  if (res[7]!=0) res[7][1]=a8;
-  a8=arg[3]? arg[3][2] : 0;
+  a7=(a7*a0);
+  if (res[6]!=0) res[6][8]=a7;
+  if (res[7]!=0) res[7][0]=a9;
+  if (res[7]!=0) res[7][1]=a9;
+  a9=arg[3]? arg[3][2] : 0;
   a2=(a2*a3);
-  a8=(a8+a2);
+  a9=(a9+a2);
   a3=casadi_sq(a3);
   a1=(a1*a3);
-  a8=(a8+a1);
-  if (res[7]!=0) res[7][2]=a8;
-  a8=arg[3]? arg[3][7] : 0;
-  if (res[7]!=0) res[7][3]=a8;
+  a9=(a9+a1);
+  if (res[7]!=0) res[7][2]=a9;
+  a9=arg[3]? arg[3][7] : 0;
+  if (res[7]!=0) res[7][3]=a9;
   return 0;
 }
 
@@ -1044,41 +1016,41 @@ CASADI_SYMBOL_EXPORT const char* jac_two_mass_dae_name_out(casadi_int i) { (void
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_dae_sparsity_in(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s5;
-    case 2: return casadi_s7;
-    case 3: return casadi_s6;
-    case 4: return casadi_s8;
-    case 5: return casadi_s9;
-    case 6: return casadi_s10;
-    case 7: return casadi_s8;
-    case 8: return casadi_s8;
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s3;
+    case 3: return casadi_s2;
+    case 4: return casadi_s4;
+    case 5: return casadi_s5;
+    case 6: return casadi_s6;
+    case 7: return casadi_s4;
+    case 8: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_dae_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s9;
-    case 1: return casadi_s11;
-    case 2: return casadi_s12;
-    case 3: return casadi_s13;
-    case 4: return casadi_s14;
-    case 5: return casadi_s10;
-    case 6: return casadi_s15;
-    case 7: return casadi_s16;
-    case 8: return casadi_s17;
-    case 9: return casadi_s18;
-    case 10: return casadi_s8;
-    case 11: return casadi_s19;
-    case 12: return casadi_s20;
-    case 13: return casadi_s21;
-    case 14: return casadi_s22;
-    case 15: return casadi_s8;
-    case 16: return casadi_s19;
-    case 17: return casadi_s20;
-    case 18: return casadi_s21;
-    case 19: return casadi_s22;
+    case 0: return casadi_s5;
+    case 1: return casadi_s7;
+    case 2: return casadi_s8;
+    case 3: return casadi_s9;
+    case 4: return casadi_s10;
+    case 5: return casadi_s6;
+    case 6: return casadi_s11;
+    case 7: return casadi_s12;
+    case 8: return casadi_s13;
+    case 9: return casadi_s14;
+    case 10: return casadi_s4;
+    case 11: return casadi_s15;
+    case 12: return casadi_s16;
+    case 13: return casadi_s17;
+    case 14: return casadi_s18;
+    case 15: return casadi_s4;
+    case 16: return casadi_s15;
+    case 17: return casadi_s16;
+    case 18: return casadi_s17;
+    case 19: return casadi_s18;
     default: return 0;
   }
 }
@@ -1112,77 +1084,111 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a0=(a0*a4);
   a4=arg[1]? arg[1][7] : 0;
   a5=arg[1]? arg[1][6] : 0;
-  a6=(a4*a5);
-  a7=(2.*a2);
-  a6=(a6*a7);
-  a0=(a0+a6);
+  a6=(2.*a2);
+  a7=(a5*a6);
+  a7=(a4*a7);
+  a0=(a0+a7);
   if (res[0]!=0) res[0][0]=a0;
   a0=5.0000000000000000e-01;
-  a6=casadi_sq(a5);
-  a6=(a6*a7);
-  a6=(a0*a6);
-  a7=arg[3]? arg[3][8] : 0;
-  a6=(a6-a7);
-  a6=(-a6);
-  if (res[0]!=0) res[0][1]=a6;
-  a6=arg[3]? arg[3][0] : 0;
-  a7=(a6*a5);
-  if (res[0]!=0) res[0][2]=a7;
-  a7=(a6*a5);
+  a7=casadi_sq(a5);
+  a7=(a7*a6);
+  a7=(a0*a7);
+  a6=arg[3]? arg[3][8] : 0;
+  a7=(a7-a6);
   a7=(-a7);
-  if (res[0]!=0) res[0][3]=a7;
-  a7=arg[1]? arg[1][5] : 0;
+  if (res[0]!=0) res[0][1]=a7;
+  a7=arg[3]? arg[3][0] : 0;
+  a6=(a7*a5);
+  if (res[0]!=0) res[0][2]=a6;
+  a6=(a7*a5);
+  a6=(-a6);
+  if (res[0]!=0) res[0][3]=a6;
+  a6=arg[1]? arg[1][5] : 0;
   a8=(a7*a6);
   a8=(-a8);
   if (res[0]!=0) res[0][4]=a8;
   a8=arg[1]? arg[1][4] : 0;
-  a6=(a8*a6);
-  if (res[0]!=0) res[0][5]=a6;
+  a7=(a7*a8);
+  if (res[0]!=0) res[0][5]=a7;
   a2=(a2*a3);
   a2=(2.*a2);
   a1=(a1+a2);
-  a4=(a1*a4);
+  a4=(a4*a1);
   if (res[0]!=0) res[0][6]=a4;
   a4=(2.*a5);
   a4=(a1*a4);
   a0=(a0*a4);
   a0=(-a0);
   if (res[0]!=0) res[0][7]=a0;
-  a1=(a1*a5);
-  if (res[0]!=0) res[0][8]=a1;
-  a1=arg[1]? arg[1][2] : 0;
-  a5=sin(a1);
-  a0=(a8*a5);
-  a4=cos(a1);
-  a2=(a7*a4);
+  a5=(a5*a1);
+  if (res[0]!=0) res[0][8]=a5;
+  a5=arg[1]? arg[1][2] : 0;
+  a1=sin(a5);
+  a0=(a8*a1);
+  a4=cos(a5);
+  a2=(a6*a4);
   a0=(a0+a2);
   a0=(-a0);
   if (res[1]!=0) res[1][0]=a0;
   a8=(a8*a4);
-  a7=(a7*a5);
-  a8=(a8-a7);
+  a6=(a6*a1);
+  a8=(a8-a6);
   if (res[1]!=0) res[1][1]=a8;
   a8=1.;
-  a7=cos(a1);
-  a7=(a8-a7);
-  a5=(a8-a7);
-  if (res[1]!=0) res[1][2]=a5;
-  a1=sin(a1);
-  if (res[1]!=0) res[1][3]=a1;
-  a1=(-a1);
-  if (res[1]!=0) res[1][4]=a1;
-  a7=(a8-a7);
-  if (res[1]!=0) res[1][5]=a7;
+  a6=cos(a5);
+  a6=(a8-a6);
+  a1=(a8-a6);
+  if (res[1]!=0) res[1][2]=a1;
+  a5=sin(a5);
+  if (res[1]!=0) res[1][3]=a5;
+  a5=(-a5);
+  if (res[1]!=0) res[1][4]=a5;
+  a6=(a8-a6);
+  if (res[1]!=0) res[1][5]=a6;
   if (res[1]!=0) res[1][6]=a8;
   if (res[1]!=0) res[1][7]=a8;
+  return 0;
+}
+
+/* two_mass_mass:(t,x[8],p[27])->(M[4x4]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3;
+  a0=arg[2]? arg[2][0] : 0;
+  if (res[0]!=0) res[0][0]=a0;
+  a1=0.;
+  if (res[0]!=0) res[0][1]=a1;
+  if (res[0]!=0) res[0][2]=a1;
+  if (res[0]!=0) res[0][3]=a1;
+  if (res[0]!=0) res[0][4]=a1;
+  if (res[0]!=0) res[0][5]=a0;
+  if (res[0]!=0) res[0][6]=a1;
+  if (res[0]!=0) res[0][7]=a1;
+  if (res[0]!=0) res[0][8]=a1;
+  if (res[0]!=0) res[0][9]=a1;
+  a0=arg[2]? arg[2][2] : 0;
+  a2=arg[2]? arg[2][4] : 0;
+  a3=arg[1]? arg[1][3] : 0;
+  a2=(a2*a3);
+  a0=(a0+a2);
+  a2=arg[2]? arg[2][6] : 0;
+  a3=casadi_sq(a3);
+  a2=(a2*a3);
+  a0=(a0+a2);
+  if (res[0]!=0) res[0][10]=a0;
+  if (res[0]!=0) res[0][11]=a1;
+  if (res[0]!=0) res[0][12]=a1;
+  if (res[0]!=0) res[0][13]=a1;
+  if (res[0]!=0) res[0][14]=a1;
+  a1=arg[2]? arg[2][7] : 0;
+  if (res[0]!=0) res[0][15]=a1;
   return 0;
 }
 
 /* jac_two_mass_ode:(t,x[8],z[0],p[27],u[0],out_ode[8x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[8x1,0nz],jac_ode_x[8x8,40nz],jac_ode_z[8x0],jac_ode_p[8x27,0nz],jac_ode_u[8x0],jac_alg_t[0],jac_alg_x[0x8],jac_alg_z[],jac_alg_p[0x27],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x8],jac_quad_z[],jac_quad_p[0x27],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x8],jac_zero_z[],jac_zero_p[0x27],jac_zero_u[]) */
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i, j;
-  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, **res1=res+20, *rr, w00, *w01=w+32, *w03=w+40, *w04=w+56, *w05=w+60, *w06=w+69;
-  casadi_real *w07=w+77, *w08=w+109, *w09=w+141, *w10=w+181;
+  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, **res1=res+20, *rr, w00, *w03=w+32, *w04=w+36, *w05=w+45, *w06=w+53, *w07=w+61;
+  casadi_real *w08=w+93, *w09=w+109, *w10=w+141, *w11=w+181;
   const casadi_real **arg1=arg+9, *cs, *ss, *wr01, *wr02;
   /* #0: @0 = input[0][0] */
   w00 = arg[0] ? arg[0][0] : 0;
@@ -1190,56 +1196,52 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   wr01 = arg[1] ? arg[1] : casadi_zeros;
   /* #2: @2 = input[3][0] */
   wr02 = arg[3] ? arg[3] : casadi_zeros;
-  /* #3: {@3, @4, NULL} = two_mass_kkt(@0, @1, @2) */
+  /* #3: {@3, NULL} = two_mass_solve(@0, @1, @2) */
   arg1[0]=(&w00);
   arg1[1]=wr01;
   arg1[2]=wr02;
   res1[0]=w03;
-  res1[1]=w04;
-  res1[2]=0;
+  res1[1]=0;
   if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
-  /* #4: @4 = (@3\@4) */
-  rr = w04;
-  ss = w03;
-  qr_v = w;
-  qr_r = w+10;
-  qr_beta = w+20;
-  qr_w = w+24;
-  casadi_qr(casadi_s1, ss, qr_w, casadi_s2, qr_v, casadi_s3, qr_r, qr_beta, casadi_s0, casadi_s0);
-  casadi_qr_solve(rr, 1, 0, casadi_s2, qr_v, casadi_s3, qr_r, qr_beta, casadi_s0, casadi_s0, qr_w);
-  /* #5: {@5, @6} = two_mass_alg_x(@0, @1, @4, @2) */
+  /* #4: {@4, @5} = two_mass_alg_x(@0, @1, @3, @2) */
   arg1[0]=(&w00);
   arg1[1]=wr01;
-  arg1[2]=w04;
+  arg1[2]=w03;
   arg1[3]=wr02;
-  res1[0]=w05;
-  res1[1]=w06;
+  res1[0]=w04;
+  res1[1]=w05;
   if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
-  /* #6: @1 = @6' */
-  casadi_trans(w06,casadi_s24, w01, casadi_s23, iw);
-  /* #7: @7 = dense(@5) */
-  casadi_densify(w05, casadi_s15, w07, 0);
-  /* #8: @7 = (@3\@7) */
+  /* #5: @6 = @5' */
+  casadi_trans(w05,casadi_s20, w06, casadi_s19, iw);
+  /* #6: @7 = dense(@4) */
+  casadi_densify(w04, casadi_s11, w07, 0);
+  /* #7: @8 = two_mass_mass(@0, @1, @2) */
+  arg1[0]=(&w00);
+  arg1[1]=wr01;
+  arg1[2]=wr02;
+  res1[0]=w08;
+  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
+  /* #8: @7 = (@8\@7) */
   rr = w07;
-  ss = w03;
+  ss = w08;
   qr_v = w;
   qr_r = w+10;
   qr_beta = w+20;
   qr_w = w+24;
-  casadi_qr(casadi_s1, ss, qr_w, casadi_s2, qr_v, casadi_s3, qr_r, qr_beta, casadi_s0, casadi_s0);
-  casadi_qr_solve(rr, 8, 0, casadi_s2, qr_v, casadi_s3, qr_r, qr_beta, casadi_s0, casadi_s0, qr_w);
+  casadi_qr(casadi_s22, ss, qr_w, casadi_s23, qr_v, casadi_s24, qr_r, qr_beta, casadi_s21, casadi_s21);
+  casadi_qr_solve(rr, 8, 0, casadi_s23, qr_v, casadi_s24, qr_r, qr_beta, casadi_s21, casadi_s21, qr_w);
   /* #9: @7 = (-@7) */
   for (i=0, rr=w07, cs=w07; i<32; ++i) *rr++ = (- *cs++ );
-  /* #10: @8 = @7' */
-  for (i=0, rr=w08, cs=w07; i<8; ++i) for (j=0; j<4; ++j) rr[i+j*8] = *cs++;
-  /* #11: @9 = horzcat(@1, @8) */
-  rr=w09;
-  for (i=0, cs=w01; i<8; ++i) *rr++ = *cs++;
-  for (i=0, cs=w08; i<32; ++i) *rr++ = *cs++;
-  /* #12: @10 = @9' */
-  casadi_trans(w09,casadi_s26, w10, casadi_s25, iw);
-  /* #13: output[1][0] = @10 */
-  casadi_copy(w10, 40, res[1]);
+  /* #10: @9 = @7' */
+  for (i=0, rr=w09, cs=w07; i<8; ++i) for (j=0; j<4; ++j) rr[i+j*8] = *cs++;
+  /* #11: @10 = horzcat(@6, @9) */
+  rr=w10;
+  for (i=0, cs=w06; i<8; ++i) *rr++ = *cs++;
+  for (i=0, cs=w09; i<32; ++i) *rr++ = *cs++;
+  /* #12: @11 = @10' */
+  casadi_trans(w10,casadi_s26, w11, casadi_s25, iw);
+  /* #13: output[1][0] = @11 */
+  casadi_copy(w11, 40, res[1]);
   return 0;
 }
 
@@ -1313,48 +1315,48 @@ CASADI_SYMBOL_EXPORT const char* jac_two_mass_ode_name_out(casadi_int i) { (void
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_ode_sparsity_in(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s5;
-    case 2: return casadi_s8;
-    case 3: return casadi_s6;
-    case 4: return casadi_s8;
-    case 5: return casadi_s9;
-    case 6: return casadi_s8;
-    case 7: return casadi_s8;
-    case 8: return casadi_s8;
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s4;
+    case 3: return casadi_s2;
+    case 4: return casadi_s4;
+    case 5: return casadi_s5;
+    case 6: return casadi_s4;
+    case 7: return casadi_s4;
+    case 8: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_ode_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s9;
+    case 0: return casadi_s5;
     case 1: return casadi_s25;
-    case 2: return casadi_s14;
-    case 3: return casadi_s13;
-    case 4: return casadi_s14;
-    case 5: return casadi_s8;
-    case 6: return casadi_s19;
-    case 7: return casadi_s22;
-    case 8: return casadi_s21;
-    case 9: return casadi_s22;
-    case 10: return casadi_s8;
-    case 11: return casadi_s19;
-    case 12: return casadi_s22;
-    case 13: return casadi_s21;
-    case 14: return casadi_s22;
-    case 15: return casadi_s8;
-    case 16: return casadi_s19;
-    case 17: return casadi_s22;
-    case 18: return casadi_s21;
-    case 19: return casadi_s22;
+    case 2: return casadi_s10;
+    case 3: return casadi_s9;
+    case 4: return casadi_s10;
+    case 5: return casadi_s4;
+    case 6: return casadi_s15;
+    case 7: return casadi_s18;
+    case 8: return casadi_s17;
+    case 9: return casadi_s18;
+    case 10: return casadi_s4;
+    case 11: return casadi_s15;
+    case 12: return casadi_s18;
+    case 13: return casadi_s17;
+    case 14: return casadi_s18;
+    case 15: return casadi_s4;
+    case 16: return casadi_s15;
+    case 17: return casadi_s18;
+    case 18: return casadi_s17;
+    case 19: return casadi_s18;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int jac_two_mass_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 13;
-  if (sz_res) *sz_res = 23;
+  if (sz_res) *sz_res = 22;
   if (sz_iw) *sz_iw = 9;
   if (sz_w) *sz_w = 221;
   return 0;
@@ -1362,43 +1364,9 @@ CASADI_SYMBOL_EXPORT int jac_two_mass_ode_work(casadi_int *sz_arg, casadi_int* s
 
 CASADI_SYMBOL_EXPORT int jac_two_mass_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 13*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 23*sizeof(casadi_real*);
+  if (sz_res) *sz_res = 22*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 9*sizeof(casadi_int);
   if (sz_w) *sz_w = 221*sizeof(casadi_real);
-  return 0;
-}
-
-/* two_mass_mass:(t,x[8],p[27])->(M[4x4]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3;
-  a0=arg[2]? arg[2][0] : 0;
-  if (res[0]!=0) res[0][0]=a0;
-  a1=0.;
-  if (res[0]!=0) res[0][1]=a1;
-  if (res[0]!=0) res[0][2]=a1;
-  if (res[0]!=0) res[0][3]=a1;
-  if (res[0]!=0) res[0][4]=a1;
-  if (res[0]!=0) res[0][5]=a0;
-  if (res[0]!=0) res[0][6]=a1;
-  if (res[0]!=0) res[0][7]=a1;
-  if (res[0]!=0) res[0][8]=a1;
-  if (res[0]!=0) res[0][9]=a1;
-  a0=arg[2]? arg[2][2] : 0;
-  a2=arg[2]? arg[2][4] : 0;
-  a3=arg[1]? arg[1][3] : 0;
-  a2=(a2*a3);
-  a0=(a0+a2);
-  a2=arg[2]? arg[2][6] : 0;
-  a3=casadi_sq(a3);
-  a2=(a2*a3);
-  a0=(a0+a2);
-  if (res[0]!=0) res[0][10]=a0;
-  if (res[0]!=0) res[0][11]=a1;
-  if (res[0]!=0) res[0][12]=a1;
-  if (res[0]!=0) res[0][13]=a1;
-  if (res[0]!=0) res[0][14]=a1;
-  a1=arg[2]? arg[2][7] : 0;
-  if (res[0]!=0) res[0][15]=a1;
   return 0;
 }
 
@@ -1447,9 +1415,9 @@ CASADI_SYMBOL_EXPORT const char* two_mass_mass_name_out(casadi_int i) { (void)i;
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_mass_sparsity_in(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s5;
-    case 2: return casadi_s6;
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
     default: return 0;
   }
 }
@@ -1479,35 +1447,25 @@ CASADI_SYMBOL_EXPORT int two_mass_mass_work_bytes(casadi_int *sz_arg, casadi_int
 
 /* two_mass_ode:(t,x[8],z[0],p[27],u[0])->(ode[8],alg[0],quad[0],zero[0]) */
 static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, **res1=res+4, *rr, w0, *w3=w+32, *w4=w+48, *w5=w+52;
-  const casadi_real **arg1=arg+5, *ss, *wr1, *wr2;
+  casadi_real **res1=res+4, w0, *w3=w+10, *w4=w+14;
+  const casadi_real **arg1=arg+5, *wr1, *wr2;
   /* #0: @0 = input[0][0] */
   w0 = arg[0] ? arg[0][0] : 0;
   /* #1: @1 = input[1][0] */
   wr1 = arg[1] ? arg[1] : casadi_zeros;
   /* #2: @2 = input[3][0] */
   wr2 = arg[3] ? arg[3] : casadi_zeros;
-  /* #3: {@3, @4, @5} = two_mass_kkt(@0, @1, @2) */
+  /* #3: {@3, @4} = two_mass_solve(@0, @1, @2) */
   arg1[0]=(&w0);
   arg1[1]=wr1;
   arg1[2]=wr2;
   res1[0]=w3;
   res1[1]=w4;
-  res1[2]=w5;
   if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
-  /* #4: output[0][0] = @5 */
-  casadi_copy(w5, 4, res[0]);
-  /* #5: @4 = (@3\@4) */
-  rr = w4;
-  ss = w3;
-  qr_v = w;
-  qr_r = w+10;
-  qr_beta = w+20;
-  qr_w = w+24;
-  casadi_qr(casadi_s1, ss, qr_w, casadi_s2, qr_v, casadi_s3, qr_r, qr_beta, casadi_s0, casadi_s0);
-  casadi_qr_solve(rr, 1, 0, casadi_s2, qr_v, casadi_s3, qr_r, qr_beta, casadi_s0, casadi_s0, qr_w);
-  /* #6: output[0][1] = @4 */
-  if (res[0]) casadi_copy(w4, 4, res[0]+4);
+  /* #4: output[0][0] = @4 */
+  casadi_copy(w4, 4, res[0]);
+  /* #5: output[0][1] = @3 */
+  if (res[0]) casadi_copy(w3, 4, res[0]+4);
   return 0;
 }
 
@@ -1561,38 +1519,38 @@ CASADI_SYMBOL_EXPORT const char* two_mass_ode_name_out(casadi_int i) { (void)i;
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_ode_sparsity_in(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s5;
-    case 2: return casadi_s8;
-    case 3: return casadi_s6;
-    case 4: return casadi_s8;
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s4;
+    case 3: return casadi_s2;
+    case 4: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_ode_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s8;
-    case 2: return casadi_s8;
-    case 3: return casadi_s8;
+    case 0: return casadi_s1;
+    case 1: return casadi_s4;
+    case 2: return casadi_s4;
+    case 3: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 8;
-  if (sz_res) *sz_res = 7;
+  if (sz_res) *sz_res = 6;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 56;
+  if (sz_w) *sz_w = 18;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 7*sizeof(casadi_real*);
+  if (sz_res) *sz_res = 6*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 56*sizeof(casadi_real);
+  if (sz_w) *sz_w = 18*sizeof(casadi_real);
   return 0;
 }
 
@@ -1751,16 +1709,16 @@ CASADI_SYMBOL_EXPORT const char* two_mass_outputs_name_out(casadi_int i) { (void
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_outputs_sparsity_in(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s5;
-    case 2: return casadi_s6;
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_outputs_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s3;
     default: return 0;
   }
 }
@@ -1784,7 +1742,7 @@ CASADI_SYMBOL_EXPORT int two_mass_outputs_work_bytes(casadi_int *sz_arg, casadi_
 /* two_mass_rk4:(x[8],t,h,p[27])->(x_next[8]) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i;
-  casadi_real **res1=res+1, *rr, *w00=w+92, w01, w02, w03, *w06=w+100, w07, w08, *w09=w+108, *w10=w+116;
+  casadi_real **res1=res+1, *rr, *w00=w+54, w01, w02, w03, *w06=w+62, w07, w08, *w09=w+70, *w10=w+78;
   const casadi_real **arg1=arg+4, *cr, *cs, *wr00, *wr05;
   /* #0: @0 = input[0][0] */
   wr00 = arg[0] ? arg[0] : casadi_zeros;
@@ -1942,34 +1900,34 @@ CASADI_SYMBOL_EXPORT const char* two_mass_rk4_name_out(casadi_int i) { (void)i;
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_rk4_sparsity_in(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s5;
-    case 1: return casadi_s4;
-    case 2: return casadi_s4;
-    case 3: return casadi_s6;
+    case 0: return casadi_s1;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s2;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_rk4_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s1;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 12;
-  if (sz_res) *sz_res = 8;
+  if (sz_res) *sz_res = 7;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 124;
+  if (sz_w) *sz_w = 86;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
+  if (sz_res) *sz_res = 7*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 124*sizeof(casadi_real);
+  if (sz_w) *sz_w = 86*sizeof(casadi_real);
   return 0;
 }
 

@@ -32,9 +32,9 @@ const casadi_int* two_mass_accel_sparsity_out(casadi_int i);
 int two_mass_accel_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int two_mass_accel_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define two_mass_accel_SZ_ARG 6
-#define two_mass_accel_SZ_RES 4
+#define two_mass_accel_SZ_RES 3
 #define two_mass_accel_SZ_IW 0
-#define two_mass_accel_SZ_W 52
+#define two_mass_accel_SZ_W 14
 int two_mass_dae(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int two_mass_dae_checkout(void);
 void two_mass_dae_release(int mem);
@@ -104,7 +104,7 @@ const casadi_int* jac_two_mass_ode_sparsity_out(casadi_int i);
 int jac_two_mass_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int jac_two_mass_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define jac_two_mass_ode_SZ_ARG 13
-#define jac_two_mass_ode_SZ_RES 23
+#define jac_two_mass_ode_SZ_RES 22
 #define jac_two_mass_ode_SZ_IW 9
 #define jac_two_mass_ode_SZ_W 221
 int two_mass_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
@@ -140,9 +140,9 @@ const casadi_int* two_mass_ode_sparsity_out(casadi_int i);
 int two_mass_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int two_mass_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define two_mass_ode_SZ_ARG 8
-#define two_mass_ode_SZ_RES 7
+#define two_mass_ode_SZ_RES 6
 #define two_mass_ode_SZ_IW 0
-#define two_mass_ode_SZ_W 56
+#define two_mass_ode_SZ_W 18
 int two_mass_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int two_mass_outputs_checkout(void);
 void two_mass_outputs_release(int mem);
@@ -176,9 +176,9 @@ const casadi_int* two_mass_rk4_sparsity_out(casadi_int i);
 int two_mass_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int two_mass_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define two_mass_rk4_SZ_ARG 12
-#define two_mass_rk4_SZ_RES 8
+#define two_mass_rk4_SZ_RES 7
 #define two_mass_rk4_SZ_IW 0
-#define two_mass_rk4_SZ_W 124
+#define two_mass_rk4_SZ_W 86
 void two_mass_casadi_version(int* major, int* minor, int* patch);
 int two_mass_casadi_int_size(void);
 int two_mass_casadi_real_size(void);
