@@ -96,7 +96,7 @@ def main():
     for label, err, ierr, ops, ins, ode_s, t in rows:
         ode = f"{ode_s * 1e9:9.0f}" if ode_s else f"{'-':>9s}"
         print(f"{label:46s} {err:11.2e} {ierr:11.1e} {ops:9d} {ins:10d} {ode} {t * 1e3:9.2f} {t / base_t:9.2f}x")
-    print("tip err: max over the grid against the reference; integr. err: RK4 (2 steps/output) against IDAS at "
+    print("tip err: max over the grid against the reference; integr. err: RK4 (the steps shown) against IDAS at "
           "rtol 1e-10 on the same model; time ratio: against the second-order 4-mode model, same run")
     if args.plot:
         plot(args.plot, grid, curves)

@@ -23,7 +23,6 @@ import casadi as ca
 import numpy as np
 
 from . import expr as ex
-from .lower import Lowering
 from .validate import SceneError
 from .model import (CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, bind_state, body_loads,
                     common_output, damping_matrix, damping_names, equation_functions, half_quadratic,
@@ -209,6 +208,7 @@ def _body_function(key, bm, scene, p_names):
     R, A = ca.SX.sym("R", 3), ca.SX.sym("A", 3, 3)
     env = {s_: P[pre + nm] for nm, s_ in eqs.params}
     bind_state(env, eqs, w, e, ed)
+    from .lower import Lowering   # sympy: imported only when a model is built
     low = Lowering(env)
     body_loads(low, eqs, A, g if any(scene.gravity) else None, [ld for ld in scene.loads if ld.body == b.name],
                lambda pt: point_params(P, pre, pt, n), e, pvals, planar)

@@ -157,6 +157,13 @@ def _variants(scene: Scene, settings: Settings):
                 continue
             src = dict(body.source, n_modes=k)
             out.append((f"modes {k}", body.frame, k, replace(scene, bodies=(replace(body, source=src),))))
+    src = body.source
+    if (body.source_type == "beam" and src.get("geometric_stiffening") and len(src.get("planes", ())) == 1
+            and not src.get("axial_modes")):   # the other stiffening order (docs/stiffening.md)
+        other = 2 if src.get("stiffening_order", 2) == 4 else 4
+        src2 = {k: v for k, v in src.items() if k != "stiffening_order"} | ({"stiffening_order": 4} if other == 4 else {})
+        out.append((f"stiffening order {other}", body.frame, own_modes,
+                    replace(scene, bodies=(replace(body, source=src2),))))
     return out
 
 

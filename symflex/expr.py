@@ -16,10 +16,12 @@ import operator
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import NamedTuple, Union
+from typing import TYPE_CHECKING, NamedTuple, Union
 
 import casadi
-import sympy
+
+if TYPE_CHECKING:
+    import sympy
 
 MAX_LENGTH = 2000
 MAX_DEPTH = 100
@@ -362,6 +364,8 @@ def to_sympy(expr: Expr, symbols: Mapping[str, sympy.Basic]) -> sympy.Expr:
         Integer literals become ``sympy.Integer``, others ``sympy.Float``;
         ``piecewise`` becomes ``sympy.Piecewise``.
     """
+    import sympy
+
     def piecewise(ev, args):
         pairs = [(ev(v), ev(c)) for c, v in _pairs(args)]
         return sympy.Piecewise(*pairs, (ev(args[-1]), True))

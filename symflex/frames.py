@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from .bodies.base import MaterialPoint, ModalBody
 from .invariants import compute_invariants
@@ -119,6 +118,7 @@ def remove_rigid(body: ModalBody, translations: bool = True, rotations: bool = T
 def free_mode_basis(body: ModalBody) -> ModalBody:
     """Mass-normalise and diagonalise the (rigid-free) modes by a Ritz step."""
     inv = compute_invariants(body)
+    import scipy.linalg as sla   # (imported here: a cached run of another frame does not need it)
     w2, T = sla.eigh(inv.K, inv.Me)
     T = T * np.sign(T[np.argmax(np.abs(T), axis=0), range(T.shape[1])])
     out = _apply_modes(body, T)

@@ -26,14 +26,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from . import expr as ex
-from .equations import BodyEquations
-from .lower import Lowering
 from .scene import Scene
+
+if TYPE_CHECKING:   # sympy is imported only where equations are derived or lowered (not by a cached run)
+    from .equations import BodyEquations
+    from .lower import Lowering
 
 QUAT_GAIN = 1.0        # 1/s, drift control of the quaternion norm
 BAUMGARTE = 1.0        # 1/s, Tisserand constraint stabilisation
@@ -463,6 +466,7 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene, probe=None) -> Casa
     bind_state(env, eqs, ca.vertcat(v3, om3), eta, etad)
 
     # loads in body components
+    from .lower import Lowering
     low = Lowering(env)
     inv = eqs.invariants
     c_eta = low(eqs.first_moment)

@@ -115,11 +115,13 @@ def results_csv(res: SimulationResult) -> str:
 
 
 def plot_outputs(res: SimulationResult, path: Path, title: str = "") -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # a Figure on the Agg canvas, without pyplot (whose import is a good part of a cached run's time)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     names = res.layout.y or ("(no outputs)",)
-    fig, axes = plt.subplots(len(names), 1, figsize=(7, 1.8 * len(names) + 0.6), sharex=True, squeeze=False)
+    fig = Figure(figsize=(7, 1.8 * len(names) + 0.6))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)
     for i, nm in enumerate(res.layout.y):
         ax = axes[i, 0]
         ax.plot(res.t, res.y[:, i], lw=1)
@@ -130,5 +132,4 @@ def plot_outputs(res: SimulationResult, path: Path, title: str = "") -> None:
     fig.tight_layout()
     tmp = Path(path).with_suffix(".tmp.png")
     fig.savefig(tmp, dpi=110)
-    plt.close(fig)
     tmp.replace(path)

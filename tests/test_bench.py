@@ -103,3 +103,16 @@ def test_cli_wiring_and_bad_output(tmp_path, capsys):
     assert args.func is cmd_bench and args.quick and args.target_error == 1e-3 and args.output == "omega_z"
     assert main(["bench", str(SCENE), "--out", str(tmp_path), "--output", "nope", "-q"]) == 1
     assert "stretch, omega_z" in capsys.readouterr().err
+
+
+def test_model_axis_offers_the_other_stiffening_order():
+    from symflex.bench import QUICK, _variants
+    for example, other in (("spin_up_beam", 4), ("spin_up_beam_fourth_order", 2)):
+        sc = load_scene(ROOT / "examples" / f"{example}.yaml")
+        vs = {label: v for label, _, _, v in _variants(sc, QUICK)}
+        v = vs[f"stiffening order {other}"]
+        assert v.bodies[0].source.get("stiffening_order", 2) == other
+        assert {k: x for k, x in v.bodies[0].source.items() if k != "stiffening_order"} == \
+            {k: x for k, x in sc.bodies[0].source.items() if k != "stiffening_order"}
+    vs = [label for label, *_ in _variants(load_scene(SCENE), QUICK)]
+    assert not any(label.startswith("stiffening") for label in vs)
