@@ -20,6 +20,7 @@ import logging
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from .codegen import write_atomic
@@ -62,7 +63,6 @@ def equation_terms(eqs) -> list[Term]:
 def term_values(prep: Prepared, eqs, terms, result, model) -> tuple[np.ndarray, list]:
     """Contributions of ``terms`` along ``result``: an array (entries, samples) and, per entry,
     (term index, row). Mass-matrix terms off the diagonal give two entries (rows i and j)."""
-    import casadi as ca
 
     from .model import build_model
     from .pipeline import parameter_vector
@@ -86,8 +86,8 @@ def term_values(prep: Prepared, eqs, terms, result, model) -> tuple[np.ndarray, 
     p = parameter_vector(prep, model.layout)
     N = len(result.t)
     nw = model.layout.n_w
-    Z = np.array(model.function("accel").map(N)(result.t.reshape(1, -1), result.x.T, np.tile(p[:, None], (1, N))))
-    V = np.array(fn.map(N)(result.t.reshape(1, -1), result.x.T, np.tile(p[:, None], (1, N)), Z[:nw, :]))
+    Z = np.array(model.function("accel").map(N)(result.t.reshape(1, -1), result.x.T, ca.DM(p)))
+    V = np.array(fn.map(N)(result.t.reshape(1, -1), result.x.T, ca.DM(p), Z[:nw, :]))
     return V, entries
 
 
@@ -140,7 +140,7 @@ def output_errors(full, other) -> dict:
 def _samples(model, result, p):
     """(t, x, z, p) columns along the trajectory, z the consistent accelerations."""
     N = len(result.t)
-    Z = np.array(model.function("accel").map(N)(result.t.reshape(1, -1), result.x.T, np.tile(p[:, None], (1, N))))
+    Z = np.array(model.function("accel").map(N)(result.t.reshape(1, -1), result.x.T, ca.DM(p)))
     return result.t, result.x, Z.T
 
 

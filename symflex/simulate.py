@@ -203,8 +203,10 @@ def evaluate_outputs(model: LoadedModel, t_grid: np.ndarray, xs: np.ndarray, p: 
     """All outputs along a trajectory in one mapped call."""
     if not model.layout.y:
         return np.zeros((len(t_grid), 0))
-    fo = model.function("outputs").map(len(t_grid))
-    return np.array(fo(t_grid.reshape(1, -1), xs.T, np.tile(p.reshape(-1, 1), (1, len(t_grid))))).T
+    fo = model.cached(("outputs_map", len(t_grid)), lambda: model.function("outputs").map(len(t_grid)))
+    # p goes in once (a mapped function repeats an input of the unmapped size): tiling it costs more in the
+    # conversion to DM than the evaluation
+    return np.array(fo(t_grid.reshape(1, -1), xs.T, ca.DM(np.asarray(p, dtype=float)))).T
 
 
 def _stats(integ: ca.Function, method: str) -> dict:

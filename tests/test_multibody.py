@@ -195,10 +195,18 @@ def test_clamped_modes_with_tip_mass_match_the_characteristic_equation():
         assert np.all(rel < [1e-5, 5e-4, 2e-3]), rel   # Ritz: from above, slower for higher modes
 
 
-def test_two_link_arm_energy_balance_closes_with_the_joint_torque():
+@pytest.mark.parametrize("stiffening", ["", "geometric_stiffening: true, stiffening_order: 4, "])
+def test_two_link_arm_energy_balance_closes_with_the_joint_torque(stiffening):
+    """Also with fourth-order stiffened links (their modes computed under the tip loads): jointed bodies
+    with the fourth-order invariants keep the energy balance."""
     from pathlib import Path
-    from symflex.scene import load_scene
-    prep = prepare(load_scene(Path(__file__).resolve().parent.parent / "examples" / "two_link_arm.yaml"))
+    from symflex.scene import parse_scene
+    path = Path(__file__).resolve().parent.parent / "examples" / "two_link_arm.yaml"
+    text = path.read_text().replace("modes: 2, tip_mass", f"modes: 2, {stiffening}tip_mass")
+    if stiffening:
+        text = text.replace("name: two_link_arm", "name: two_link_arm_fourth")
+    prep = prepare(parse_scene(text, path.parent))
+    assert prep.parts[1].structure.fourth_order == bool(stiffening)
     res = simulate_scene(prep, build(prep))
     t, e, th1 = res.t, res.output("energy"), res.output("theta1")
     i05, i1 = np.argmin(abs(t - 0.5)), np.argmin(abs(t - 1.0))

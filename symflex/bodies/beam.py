@@ -19,7 +19,6 @@ from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .base import MaterialPoint, ModalBody
 
@@ -70,7 +69,29 @@ def _root(ends: str, k: int) -> float:
         lo, hi = k * pi, (k + 1) * pi
     else:
         lo, hi = k * pi, k * pi + 0.5 * pi
-    return brentq(lambda b: _characteristic(ends, b), lo, hi, xtol=1e-300, maxiter=200)
+    return _bisect(lambda b: _characteristic(ends, b), lo, hi)
+
+
+def _bisect(f, lo: float, hi: float) -> float:
+    """The root of f in [lo, hi] (a sign change) to the last bit, by bisection (no scipy.optimize import,
+    which costs a cached run a tenth of a second)."""
+    flo, fhi = f(lo), f(hi)
+    if flo == 0.0 or fhi == 0.0:
+        return lo if flo == 0.0 else hi
+    if (flo < 0) == (fhi < 0):
+        raise ValueError(f"no sign change of the characteristic function in [{lo}, {hi}]")
+    for _ in range(2000):
+        mid = 0.5 * (lo + hi)
+        if mid <= lo or mid >= hi:
+            break
+        fm = f(mid)
+        if fm == 0.0:
+            return mid
+        if (fm < 0) == (flo < 0):
+            lo, flo = mid, fm
+        else:
+            hi, fhi = mid, fm
+    return lo if abs(flo) <= abs(fhi) else hi
 
 
 def beam_roots(ends: str, n: int) -> np.ndarray:
