@@ -26,7 +26,7 @@ from . import expr as ex
 from .validate import SceneError
 from .model import (CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, bind_state, body_loads,
                     common_output, damping_matrix, damping_names, equation_functions, half_quadratic,
-                    output_function, point_param_names, point_params)
+                    output_function, point_param_names, point_params, point_size, stiffening_order)
 
 @dataclass(frozen=True)
 class BodyModel:
@@ -62,19 +62,24 @@ def points_needed(scene) -> dict:
     return {k: sorted(v) for k, v in need.items()}
 
 
-def _second(bm) -> bool:
-    """Whether the body carries second-order shapes (geometric stiffening) that its joint points follow."""
-    return bool(bm.equations.structure.second_order) and bm.body.second_order is not None
+def _second(bm) -> int:
+    """The order (0, 2 or 4) of the displacement series the body's points carry and its joints follow
+    (geometric stiffening: second-order shapes, and with ``stiffening_order: 4`` fourth-order ones)."""
+    if bm.body.second_order is None:
+        return 0
+    order = stiffening_order(bm.equations.structure)
+    return 2 if order == 4 and bm.body.fourth_order is None else order
 
 
-def _point_split(pt, n: int, second: bool):
-    """(r, U, Th, u2(eta)) of a point parameter vector laid out as ``point_param_names``."""
+def _point_split(pt, n: int, second: int):
+    """(r, U, Th, u2(eta)) of a point parameter vector laid out as ``point_param_names``; u2 is the
+    higher-order displacement (``second``: its order, 0 for none)."""
     r = pt[:3]
     U = ca.reshape(pt[3:3 + 3 * n], 3, n)
     Th = ca.reshape(pt[3 + 3 * n:3 + 6 * n], 3, n)
 
     def u2(eta):
-        return half_quadratic(pt[3 + 6 * n:], eta, n) if second else 0
+        return half_quadratic(pt[3 + 6 * n:], eta, n, second) if second else 0
     return r, U, Th, u2
 
 
@@ -132,7 +137,7 @@ def _coordinates(scene, bodies):
     return x_q, x_u, presc, idx
 
 
-def _kin_step(key, j, n_p: int, second: bool = False):
+def _kin_step(key, j, n_p: int, second: int = 0):
     """SX function of one joint's kinematic step, from the parent's pose and body-frame velocities
     w_p = (v_p, omega_p) and their bias derivative g_p (the part of dw_p/dt not due to udot) to the
     child's, with the partial derivatives the recursive Jacobian needs::
@@ -148,7 +153,7 @@ def _kin_step(key, j, n_p: int, second: bool = False):
     wp, gp = ca.SX.sym("w_p", 6), ca.SX.sym("g_p", 6)
     ep, edp = ca.SX.sym("eta_p", n_p), ca.SX.sym("etadot_p", n_p)
     s, sd = ca.SX.sym("s", ns), ca.SX.sym("sdot", nsd)
-    pt = ca.SX.sym("point", 3 + 6 * n_p + (3 * n_p * n_p if second else 0))
+    pt = ca.SX.sym("point", point_size(n_p, second))
     r, U, Th, u2 = _point_split(pt, n_p, second)
     rho = r + U @ ep + u2(ep)
     if n_p:
@@ -223,7 +228,7 @@ def _body_function(key, bm, scene, p_names):
                        ["t", "w", "eta", "etadot", "R", "A", "pb", "p"], ["M", "f", "T", "U", "energy", "P", "H"])
 
 
-def _loop_function(key, lp, n_a: int, n_b: int, planar: bool, second=(False, False)):
+def _loop_function(key, lp, n_a: int, n_b: int, planar: bool, second=(0, 0)):
     """SX function of one loop joint: (R, A, w, g, eta, etadot, point) of each end -> (phi, phidot,
     G_a = dphidot/d(w_a, etadot_a), G_b, bias = d(phidot)/dt at udot = 0)."""
     ins, ends, rates, wvars, wrates = [], [], [], [], []
@@ -231,7 +236,7 @@ def _loop_function(key, lp, n_a: int, n_b: int, planar: bool, second=(False, Fal
         R, A = ca.SX.sym(f"R_{tag}", 3), ca.SX.sym(f"A_{tag}", 3, 3)
         w, g = ca.SX.sym(f"w_{tag}", 6), ca.SX.sym(f"g_{tag}", 6)
         e, ed = ca.SX.sym(f"eta_{tag}", n), ca.SX.sym(f"etadot_{tag}", n)
-        pt = ca.SX.sym(f"point_{tag}", 3 + 6 * n + (3 * n * n if sec else 0))
+        pt = ca.SX.sym(f"point_{tag}", point_size(n, sec))
         r, U, Th, u2 = _point_split(pt, n, sec)
         D = _rodrigues_vec(Th @ e) if n else ca.SX.eye(3)
         ends.append((R + A @ (r + U @ e + u2(e)), A @ D @ ca.DM(axis), A @ D))

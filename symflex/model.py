@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from . import expr as ex
+from .layout import sorted_indices
 from .scene import Scene
 
 if TYPE_CHECKING:   # sympy is imported only where equations are derived or lowered (not by a cached run)
@@ -90,23 +91,43 @@ def point_names(scene: Scene) -> list[str]:
     return sorted(names)
 
 
-def point_param_names(prefix: str, pt: str, n: int, second: bool = False) -> list:
-    """Parameter names of a material point: position r, mode displacements U and rotations Th, and
-    (``second``) its second-order displacements w_ij (u = r + U eta + 1/2 eta^T w eta)."""
+def point_param_names(prefix: str, pt: str, n: int, order: int = 0) -> list:
+    """Parameter names of a material point: position r, mode displacements U and rotations Th, with
+    ``order`` >= 2 its second-order displacements w_ij (u = r + U eta + 1/2 eta^T w eta) and with
+    ``order`` 4 also its fourth-order ones q_ijkl (sorted indices; u += 1/24 sum psi4 eta^4)."""
+    order = int(order)
     return ([f"{prefix}{pt}.r_{a}" for a in "xyz"] + [f"{prefix}{pt}.u{i+1}_{a}" for i in range(n) for a in "xyz"]
             + [f"{prefix}{pt}.th{i+1}_{a}" for i in range(n) for a in "xyz"]
-            + ([f"{prefix}{pt}.w{i+1}_{j+1}_{a}" for i in range(n) for j in range(n) for a in "xyz"] if second else []))
+            + ([f"{prefix}{pt}.w{i+1}_{j+1}_{a}" for i in range(n) for j in range(n) for a in "xyz"] if order >= 2 else [])
+            + ([f"{prefix}{pt}.q{'_'.join(str(i + 1) for i in ix)}_{a}" for ix in sorted_indices(n, 4) for a in "xyz"]
+               if order >= 4 else []))
 
 
-def half_quadratic(W, eta, n: int):
-    """1/2 eta^T w eta for the second-order displacements w_ij stacked as in ``point_param_names``."""
-    return 0.5 * sum(eta[i] * eta[j] * W[3 * (n * i + j):3 * (n * i + j) + 3] for i in range(n) for j in range(n))
+def point_size(n: int, order: int = 0) -> int:
+    """The length of a point's parameter block (``point_param_names``)."""
+    return 3 + 6 * n + (3 * n * n if order >= 2 else 0) + (3 * len(sorted_indices(n, 4)) if order >= 4 else 0)
 
 
-def second_order_displacement(P: dict, prefix: str, pt: str, n: int, eta):
-    """1/2 eta^T w eta at a material point (its foreshortening, for second-order shapes)."""
-    W = ca.vertcat(*[P[f"{prefix}{pt}.w{i+1}_{j+1}_{a}"] for i in range(n) for j in range(n) for a in "xyz"])
-    return half_quadratic(W, eta, n)
+def half_quadratic(W, eta, n: int, order: int = 2):
+    """The higher-order displacement of a point, 1/2 eta^T w eta (+ 1/24 sum psi4 eta^4 with ``order`` 4),
+    from its w (and q) entries stacked as in ``point_param_names``."""
+    out = 0.5 * sum(eta[i] * eta[j] * W[3 * (n * i + j):3 * (n * i + j) + 3] for i in range(n) for j in range(n))
+    if order >= 4:
+        base = 3 * n * n
+        for k, ix in enumerate(sorted_indices(n, 4)):
+            mult = math.factorial(4)
+            for c in set(ix):
+                mult //= math.factorial(ix.count(c))
+            mono = eta[ix[0]] * eta[ix[1]] * eta[ix[2]] * eta[ix[3]]
+            out = out + (mult / 24.0) * mono * W[base + 3 * k:base + 3 * k + 3]
+    return out
+
+
+def second_order_displacement(P: dict, prefix: str, pt: str, n: int, eta, order: int = 2):
+    """The higher-order displacement at a material point (its foreshortening, for second- and fourth-order
+    shapes; see ``half_quadratic``)."""
+    names = point_param_names(prefix, pt, n, order)[3 + 6 * n:]
+    return half_quadratic(ca.vertcat(*[P[nm] for nm in names]), eta, n, order)
 
 
 def damping_names(n: int) -> list:
@@ -119,10 +140,15 @@ def damping_matrix(P: dict, prefix: str, n: int):
     return ca.reshape(ca.vertcat(*[P[prefix + nm] for nm in damping_names(n)]), n, n).T
 
 
-def parameter_layout(scene: Scene, free_entries: list[str], n: int, second: bool = False) -> tuple:
+def stiffening_order(structure) -> int:
+    """0, 2 or 4: the order of the displacement series a body's points carry (``point_param_names``)."""
+    return 4 if getattr(structure, "fourth_order", False) else 2 if structure.second_order else 0
+
+
+def parameter_layout(scene: Scene, free_entries: list[str], n: int, order: int = 0) -> tuple:
     names = list(free_entries)
     for pt in point_names(scene):
-        names += point_param_names("", pt, n, second)
+        names += point_param_names("", pt, n, order)
     names += [f"param.{k}" for k in scene.parameters]
     if any(scene.gravity):
         names += ["g_x", "g_y", "g_z"]
@@ -410,7 +436,8 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene, probe=None) -> Casa
     n = st.n_modes
     kind = model_kind(scene)
     free_names = [nm for nm, _ in eqs.params]
-    p_names = parameter_layout(scene, free_names, n, bool(st.second_order))
+    order = stiffening_order(st)
+    p_names = parameter_layout(scene, free_names, n, order)
     t = ca.SX.sym("t")
     p = ca.SX.sym("p", len(p_names))
     P = {nm: p[i] for i, nm in enumerate(p_names)}
@@ -525,7 +552,7 @@ def build_model(name: str, eqs: BodyEquations, scene: Scene, probe=None) -> Casa
     for o in scene.outputs:
         kd = o.kind
         y = common_output(o, totals, PN, HN, (R, A, om3, eta, n), point,
-                          (lambda pt: second_order_displacement(P, "", pt, n, eta)) if st.second_order else None)
+                          (lambda pt: second_order_displacement(P, "", pt, n, eta, order)) if order else None)
         if y is not None:  # a kind shared with jointed models
             pass
         elif kd == "reaction_force":
@@ -565,6 +592,9 @@ def parameter_value(nm: str, entries: dict, body, scene: Scene, damping: np.ndar
     a = "xyz".index(what[-1])
     if what.startswith("r_"):
         return float(mp.position[a])
+    if what.startswith("q"):   # fourth-order displacement q<i>_<j>_<k>_<l>_<axis>
+        i, j, k, l_ = (int(x) - 1 for x in what[1:-2].split("_"))
+        return float(mp.fourth_order[i, j, k, l_, a])
     if what.startswith("w"):   # second-order displacement w<i>_<j>_<axis>
         i, j = (int(k) - 1 for k in what[1:-2].split("_"))
         return float(mp.second_order[i, j, a])

@@ -215,3 +215,28 @@ def test_fourth_order_needs_stiffening():
     text = text.replace("      geometric_stiffening: true\n", "      stiffening_order: 4\n")
     with pytest.raises(SceneError, match="stiffening_order.*geometric_stiffening"):
         parse_scene(text, ROOT / "examples")
+
+
+def test_axial_tip_output_carries_the_fourth_order_foreshortening():
+    """The tip's axial deflection of the fourth-order example includes 1/24 psi4 eta^4 (the -1/8 int v'^4
+    term): against the reference's hub-frame tip x minus L it beats the same model's second-order part alone."""
+    t = np.linspace(0.0, 10.0, 201)
+    ax_ref = ref_model.tip_axial(t, n_segments=80, extrapolate=True) - L
+    text = (ROOT / "examples" / "spin_up_beam_fourth_order.yaml").read_text().replace(
+        "  hub_torque: {kind: reaction_torque, component: z}",
+        "  tip_axial: {kind: deflection, point: tip, component: x}\n  eta: {kind: modal, mode: 1}").replace(
+        "t_end: 20.0", "t_end: 10.0").replace("n_output: 401", "n_output: 201").replace(
+        "name: spin_up_beam_fourth_order", "name: spin_up_fourth_axial")
+    r = run_scene(parse_scene(text, ROOT / "examples"), out=None)
+    res = r.result
+    ax = res.output("tip_axial")
+    body = r.prepared.parts[0].body
+    tip = body.points["tip"]
+    n = body.n_modes
+    eta = res.x[:, :n]
+    second = 0.5 * np.einsum("ti,tj,ij->t", eta, eta, tip.second_order[:, :, 0])
+    quartic = np.einsum("ti,tj,tk,tl,ijkl->t", eta, eta, eta, eta, tip.fourth_order[..., 0]) / 24.0
+    np.testing.assert_allclose(ax, second + quartic, rtol=1e-9, atol=1e-12)   # the output is the series
+    assert np.abs(quartic).max() > 1e-5                                       # and the quartic term is there
+    err4, err2 = np.abs(ax - ax_ref).max(), np.abs(second - ax_ref).max()
+    assert err4 < 0.5 * err2, (err4, err2)
