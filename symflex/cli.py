@@ -3,7 +3,7 @@
 ::
 
     symflex run [SCENE] [--out DIR]             derive, generate, build (or reuse), simulate
-    symflex generate SCENE --out DIR             write the C project (and compile it with --compile)
+    symflex generate SCENE --out DIR             write the C project (--compile: build it; --values: p and x0 in C)
     symflex equations SCENE [--frame F|all] [--out DIR]   LaTeX of the simplified equations
     symflex modes SCENE [--out DIR]              natural frequencies about a steady motion, Campbell sweep
     symflex bench SCENE --out DIR [--quick]      work-precision report, model axis, recommendation
@@ -72,6 +72,14 @@ def cmd_generate(args) -> int:
         compile_bundle(bundle, scene.opt_level)
     for f in bundle.sources:
         print(Path(args.out) / f)
+    if args.values:
+        from .codegen import write_values
+        from .model import Layout
+        from .pipeline import parameter_vector
+        from .run import initial_x
+        lay = Layout.from_dict(bundle.manifest["layout"])
+        print(write_values(Path(args.out), bundle.name, prep.scene, parameter_vector(prep, lay),
+                           initial_x(prep.scene, lay)))
     print(f"operations: {json.dumps(eqs.counts)}")
     return 0
 
@@ -149,6 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("scene")
     g.add_argument("--out", required=True)
     g.add_argument("--compile", action="store_true", help="also build the shared library")
+    g.add_argument("--values", action="store_true",
+                   help="also write <name>_values.h: the scene's parameter vector and initial state as C arrays")
     g.add_argument("-q", "--quiet", action="store_true")
     g.set_defaults(func=cmd_generate)
     e = sub.add_parser("equations", help="write the simplified equations as LaTeX")

@@ -174,3 +174,17 @@ def compile_bundle(bundle: CodeBundle, opt: str = "auto", cc: str | None = None)
         raise BuildError(f"C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
     os.replace(tmp, bundle.library)
     return bundle.library
+
+
+def write_values(directory: Path, name: str, scene, p, x0) -> Path:
+    """``<name>_values.h``: the scene's parameter vector and initial state as C arrays (``%.17g``), for
+    programs that embed the generated code without Python."""
+    def fmt(v):
+        return "%.17g" % float(v)
+    text = _env().get_template("values.h.j2").render(
+        name=name, NAME=name.upper(), scene=scene.name, loops=bool(getattr(scene, "loops", ())),
+        p=[fmt(v) for v in p], x0=[fmt(v) for v in x0])
+    path = Path(directory) / f"{name}_values.h"
+    write_atomic(path, text)
+    return path
+

@@ -202,6 +202,38 @@ def test_c_driver_runs_without_python(tmp_path):
     np.testing.assert_allclose(c_xdot, py_xdot, rtol=1e-13, atol=1e-15)
 
 
+@pytest.mark.skipif(GCC is None, reason="no C compiler")
+def test_c_rk4_integrate_runs_without_python(tmp_path):
+    """`symflex generate --values` and the library's integration loop, called from a plain C program, give
+    the trajectory of ``rk`` (the scene's p and x0 from <name>_values.h)."""
+    from symflex.cli import main
+    from symflex.run import simulate_scene
+    from symflex.simulate import Options
+    assert main(["generate", str(ROOT / "examples" / "two_mass.yaml"), "--out", str(tmp_path), "--values",
+                 "-q"]) == 0
+    prep = prepare(_scenes()["two_mass"])
+    ref = simulate_scene(prep, build(prep), Options("rk", rk_steps=4))
+    h = float(ref.t[1] - ref.t[0]) / 4
+    n_out = len(ref.t) - 1
+    driver = tmp_path / "integrate.c"
+    driver.write_text(
+        '#include <stdio.h>\n#include "two_mass_values.h"\n'
+        f"static double out[{n_out}][TWO_MASS_NX];\n"
+        "int main(void) {\n  int i;\n"
+        f"  if (two_mass_rk4_integrate(two_mass_x0_scene, {float(ref.t[0])!r}, {h!r}, {4 * n_out}L, 4L, "
+        "two_mass_p_scene, &out[0][0])) return 1;\n"
+        f'  for (i = 0; i < TWO_MASS_NX; ++i) printf("%.17g\\n", out[{n_out - 1}][i]);\n'
+        "  return 0;\n}\n")
+    exe = tmp_path / "integrate"
+    cmd = [GCC, *CFLAGS, "-O2", "-I", str(tmp_path), str(driver), str(tmp_path / "two_mass.c"),
+           str(tmp_path / "two_mass_model.c"), "-o", str(exe), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True, env={}).stdout
+    x_end = np.array([float(v) for v in out.split()])
+    np.testing.assert_allclose(x_end, ref.x[-1], rtol=1e-12, atol=1e-14)
+
+
 def test_unchanged_structure_reuses_the_build(tmp_path):
     """Changing numbers (stiffness, mass) keeps the code; changing the structure (outputs) rebuilds."""
     text = (ROOT / "examples" / "two_mass.yaml").read_text()
