@@ -4,6 +4,7 @@
 
     symflex run [SCENE] [--out DIR]             derive, generate, build (or reuse), simulate
     symflex generate SCENE --out DIR             write the C project (--compile: build it; --values: p and x0 in C)
+    symflex fmu SCENE [--out DIR]                export an FMI 2.0 Co-Simulation FMU
     symflex equations SCENE [--frame F|all] [--out DIR]   LaTeX of the simplified equations
     symflex modes SCENE [--out DIR]              natural frequencies about a steady motion, Campbell sweep
     symflex bench SCENE --out DIR [--quick]      work-precision report, model axis, recommendation
@@ -84,6 +85,15 @@ def cmd_generate(args) -> int:
     return 0
 
 
+def cmd_fmu(args) -> int:
+    from .fmu import export_fmu
+    from .scene import load_scene
+    scene = load_scene(args.scene)
+    out = Path(args.out) if args.out else Path("out") / scene.name
+    print(export_fmu(scene, out, Path(args.cache) if args.cache else None, _progress(args.quiet)))
+    return 0
+
+
 def cmd_equations(args) -> int:
     from .latex import counts_table, write_equations
     from .scene import load_scene
@@ -161,6 +171,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write <name>_values.h: the scene's parameter vector and initial state as C arrays")
     g.add_argument("-q", "--quiet", action="store_true")
     g.set_defaults(func=cmd_generate)
+    f = sub.add_parser("fmu", help="export the scene as an FMI 2.0 Co-Simulation FMU")
+    f.add_argument("scene")
+    f.add_argument("--out", help="output directory (default: out/<scene name>)")
+    f.add_argument("--cache", help="build cache directory (default: $SYMFLEX_CACHE or ~/.cache/symflex)")
+    f.add_argument("-q", "--quiet", action="store_true")
+    f.set_defaults(func=cmd_fmu)
     e = sub.add_parser("equations", help="write the simplified equations as LaTeX")
     e.add_argument("scene")
     e.add_argument("--frame", default=None, help="attached, centroidal, buckens, tisserand, free_modes or all "

@@ -51,18 +51,23 @@ def initial_x(scene: Scene, layout: Layout) -> np.ndarray:
     return initial_state(layout, scene, layout.n_modes)
 
 
+def consistent_x0(prep: Prepared, model: LoadedModel, p: np.ndarray) -> np.ndarray:
+    """The scene's initial state, made to satisfy the model's constraints (loop closure fitted, the
+    Tisserand condition projected)."""
+    x0 = initial_x(prep.scene, model.layout)
+    if model.layout.kind == "multibody":
+        from .assembly import fit_loops
+        return fit_loops(model.function("loops") if prep.scene.loops else None, model.layout, prep.scene, x0, p)
+    return project_constraint(model, x0, p)
+
+
 def simulate_scene(prep: Prepared, b: Build, options: Options | None = None, x0=None) -> SimulationResult:
     sim = prep.scene.simulation
     options = options or Options(sim.integrator, sim.rtol, sim.atol, sim.rk_steps, sim.max_num_steps)
     model = load_model(b)
     p = parameter_vector(prep, model.layout)
     if x0 is None:
-        x0 = initial_x(prep.scene, model.layout)
-        if model.layout.kind == "multibody":
-            from .assembly import fit_loops
-            x0 = fit_loops(model.function("loops") if prep.scene.loops else None, model.layout, prep.scene, x0, p)
-        else:
-            x0 = project_constraint(model, x0, p)
+        x0 = consistent_x0(prep, model, p)
     grid = np.linspace(0.0, sim.t_end, sim.n_output)
     return integrate(model, x0, p, grid, options)
 
