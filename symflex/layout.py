@@ -165,7 +165,8 @@ def _forced_value(structure: Structure, name: str, group: str, idx: tuple):
             return 0
     drop = structure.drop
     if drop:
-        if group in ("S", "alpha") and "rigid_coupling" in drop or group in ("G", "G3") and "coriolis_coupling" in drop:
+        # (G3, like S2 and S4, belongs to the geometric nonlinearity, not to the linear Coriolis coupling G)
+        if group in ("S", "alpha") and "rigid_coupling" in drop or group == "G" and "coriolis_coupling" in drop:
             return 0
         # without inertia variation a second-order body's J2 holds the geometric-stiffening part only
         if "inertia_variation" in drop and (group == "J1" or group == "J2" and not structure.second_order):

@@ -240,3 +240,16 @@ def test_axial_tip_output_carries_the_fourth_order_foreshortening():
     assert np.abs(quartic).max() > 1e-5                                       # and the quartic term is there
     err4, err2 = np.abs(ax - ax_ref).max(), np.abs(second - ax_ref).max()
     assert err4 < 0.5 * err2, (err4, err2)
+
+
+def test_auto_effects_keep_the_fourth_order_terms(reference):
+    """``effects: auto`` drops only exact zeros on the fourth-order example (G = 0 for one bending plane
+    drops the Coriolis coupling, but not G3, which the fourth order needs): the same tip as all effects."""
+    text = (ROOT / "examples" / "spin_up_beam_fourth_order.yaml").read_text().replace(
+        "name: spin_up_beam_fourth_order", "name: spin_up_fourth_auto\neffects: auto")
+    r = run_scene(parse_scene(text, ROOT / "examples"), out=None)
+    assert "coriolis_coupling" in r.prepared.effects.dropped
+    full = _spin_up("spin_up_beam_fourth_order")
+    np.testing.assert_allclose(r.result.output("tip_deflection"), full.output("tip_deflection"), rtol=0, atol=1e-10)
+    t, tip_ref = reference
+    assert np.abs(r.result.output("tip_deflection") - tip_ref).max() < 5e-5
