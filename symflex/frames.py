@@ -19,7 +19,7 @@ tisserand     centroidal, S = 0, plus infinitesimal rotation fields as
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -97,7 +97,7 @@ def shift_to_centroid(body: ModalBody) -> ModalBody:
     """Move the origin to the undeformed centre of mass (c0 = 0)."""
     inv = compute_invariants(body)
     rc = inv.c0 / inv.mass
-    points = {k: MaterialPoint(p.position - rc, p.modes, p.rotations, p.second_order) for k, p in body.points.items()}
+    points = {k: replace(p, position=p.position - rc) for k, p in body.points.items()}   # higher orders kept
     return body.with_(nodes=body.nodes - rc, points=points)
 
 

@@ -253,3 +253,24 @@ def test_auto_effects_keep_the_fourth_order_terms(reference):
     np.testing.assert_allclose(r.result.output("tip_deflection"), full.output("tip_deflection"), rtol=0, atol=1e-10)
     t, tip_ref = reference
     assert np.abs(r.result.output("tip_deflection") - tip_ref).max() < 5e-5
+
+
+def test_centroidal_frame_keeps_the_fourth_order_point_shapes():
+    """The origin shift to the centroid moves the points and keeps their second- and fourth-order shapes;
+    the free fourth-order beam in the centroidal frame, with a point output, conserves E and H."""
+    from symflex.frames import shift_to_centroid
+    body = spin_beam()
+    moved = shift_to_centroid(body)
+    shift = moved.nodes[0] - body.nodes[0]
+    np.testing.assert_allclose(moved.points["tip"].position - body.points["tip"].position, shift)
+    np.testing.assert_array_equal(moved.points["tip"].fourth_order, body.points["tip"].fourth_order)
+    np.testing.assert_array_equal(moved.points["tip"].second_order, body.points["tip"].second_order)
+    text = FREE_BEAM.replace("stiffening_order: 4}", "stiffening_order: 4}\n    frame: centroidal").replace(
+        "outputs:\n", "outputs:\n  tip_y: {kind: deflection, point: tip, component: y}\n").replace(
+        "name: free_fourth_order", "name: free_fourth_centroidal")
+    res = run_scene(parse_scene(text, ROOT / "examples"), out=None).result
+    E = res.output("energy")
+    H = np.stack([res.output(f"H_{a}") for a in "xyz"], axis=1)
+    assert np.abs(E - E[0]).max() < 1e-6 * abs(E[0])              # IDAS at rtol 1e-10
+    assert np.abs(H - H[0]).max() < 1e-6 * np.linalg.norm(H[0])
+    assert np.abs(res.output("tip_y")).max() > 0.1
