@@ -280,3 +280,62 @@ def test_spacecraft_slew_momentum_is_the_torque_impulse(examples_dir):
     assert np.ptp(E) < 1e-7 * E_rigid                                            # coasting: conserved
     assert np.abs(res.output("left_tip_lag")).max() > 1e-3                       # the booms do lag
     assert np.abs(res.output("left_tip_lag") - res.output("right_tip_lag")).max() < 1e-9   # symmetric
+
+
+PEND_FRAME = """
+name: pend_{frame}
+gravity: [0, -9.81, 0]
+bodies:
+  - name: beam
+    beam: {{length: 1.0, E: 7.0e+10, rho: 2700.0, A: 1.0e-4, I: 1.0e-9, ends: clamped-free, planes: [y], modes: 2}}
+    frame: {frame}
+    joint: {{type: revolute, parent: ground, axis: [0, 0, 1], q0: 0.5}}
+planar: true
+outputs:
+  angle: {{kind: joint_coordinate, body: beam}}
+simulation: {{t_end: 1.0}}
+"""
+
+FREE_CHAIN_FRAME = """
+name: free_chain_{frame}
+bodies:
+  - name: beam
+    beam: {{length: 2.0, E: 7.0e+10, rho: 2700.0, A: 1.0e-4, I: 1.0e-9, ends: free-free, planes: [y, z], modes: 2,
+           points: {{end: 2.0}}}}
+    frame: {frame}
+    initial_modes: [0.01, 0.0, 0.0, 0.0]
+    joint: {{type: free, parent: ground}}
+  - name: tip
+    rigid: {{mass: 0.2, inertia: [1.0e-4, 1.0e-4, 1.0e-4]}}
+    joint: {{type: fixed, parent: beam, at: end}}
+initial: {{velocity: [0.1, 0, 0], angular_velocity: [0.2, 0, 1.5]}}
+outputs:
+  energy: {{kind: energy}}
+  H_x: {{kind: angular_momentum, component: x}}
+  H_z: {{kind: angular_momentum, component: z}}
+simulation: {{t_end: 2.0, n_output: 201, rtol: 1.0e-10, atol: 1.0e-12}}
+"""
+
+
+@pytest.mark.parametrize("frame", ["centroidal", "buckens"])
+def test_a_jointed_body_hanging_on_a_joint_needs_the_attached_frame(frame):
+    """A revolute joint holds the child at its frame origin; another frame's origin is elsewhere (the
+    centroid), which would move the pivot: a clear error instead of that pendulum."""
+    from symflex.scene import parse_scene
+    from symflex.validate import SceneError
+    with pytest.raises(SceneError, match=rf"bodies\[0\]\.frame: a body on a revolute joint .* got {frame}"):
+        prepare(parse_scene(PEND_FRAME.format(frame=frame)))
+
+
+@pytest.mark.parametrize("frame", ["centroidal", "buckens"])
+def test_free_root_in_another_frame_carries_its_children_and_conserves(frame):
+    """A free-floating flexible beam in the centroidal or Buckens frame with a rigid body on a material
+    point: energy and angular momentum stay constant (tumbling in 3-D)."""
+    from symflex.scene import parse_scene
+    prep = prepare(parse_scene(FREE_CHAIN_FRAME.format(frame=frame)))
+    assert prep.parts[0].spec.frame == frame
+    res = simulate_scene(prep, build(prep))
+    E = res.output("energy")
+    H = np.stack([res.output("H_x"), res.output("H_z")], axis=1)
+    assert np.abs(E - E[0]).max() < 1e-7 * abs(E[0])
+    assert np.abs(H - H[0]).max() < 1e-7 * np.linalg.norm(H[0])
