@@ -41,6 +41,9 @@ def _vee(S):
     return ca.vertcat(S[2, 1], S[0, 2], S[1, 0])
 
 
+ROOT_POINT = "root"   # the material point by which a body in a non-attached frame hangs on its joint
+
+
 def points_needed(scene) -> dict:
     """Material points each body must carry in the parameter vector: {body: sorted names}."""
     need = {b.name: set() for b in scene.bodies}
@@ -48,6 +51,8 @@ def points_needed(scene) -> dict:
         j = b.joint
         if j is not None and j.parent != "ground":
             need[j.parent].add(j.at)
+        if j is not None and j.type != "free" and b.frame != "attached":
+            need[b.name].add(ROOT_POINT)
     for ld in scene.loads:
         if ld.point:
             need[ld.body].add(ld.point)
@@ -137,7 +142,7 @@ def _coordinates(scene, bodies):
     return x_q, x_u, presc, idx
 
 
-def _kin_step(key, j, n_p: int, second: int = 0):
+def _kin_step(key, j, n_p: int, second: int = 0, n_c: int = 0, second_c: int = 0):
     """SX function of one joint's kinematic step, from the parent's pose and body-frame velocities
     w_p = (v_p, omega_p) and their bias derivative g_p (the part of dw_p/dt not due to udot) to the
     child's, with the partial derivatives the recursive Jacobian needs::
@@ -147,6 +152,11 @@ def _kin_step(key, j, n_p: int, second: int = 0):
     A_rel = D(Th eta_p) Q(s) A0, rho = r + U eta_p (+ 1/2 eta_p^T w eta_p with second-order shapes)
     (+ D axis s, prismatic);
     v = A_rel^T (v_p + omega_p x rho + rho_dot), omega = A_rel^T omega_p + A0^T (Q^T omega_D + omega_Q).
+
+    With ``n_c`` > 0 the child's frame is not attached at the joint (centroidal, Buckens, free-mode
+    frames): the joint holds the child's root material point rho_c = r_c + U_c eta_c (+ higher orders),
+    turned by D_c = D(Th_c eta_c), so the child's frame is A = A_J D_c^T, R = R_J - A rho_c, and the
+    child's own modal coordinates and rates (extra inputs eta_c, etadot_c, point_c) enter w, g and L.
     """
     ns, nsd = {"revolute": (1, 1), "prismatic": (1, 1), "spherical": (4, 3)}.get(j.type, (0, 0))
     Rp, Ap = ca.SX.sym("R_p", 3), ca.SX.sym("A_p", 3, 3)
@@ -171,16 +181,29 @@ def _kin_step(key, j, n_p: int, second: int = 0):
     elif j.type == "prismatic":
         rho = rho + D @ (k * s[0])
     Arel = D @ Q @ A0
-    ql, qld = ca.vertcat(ep, s), ca.vertcat(edp, sdot_q)
+    ec, edc = ca.SX.sym("eta_c", n_c), ca.SX.sym("etadot_c", n_c)
+    ptc = ca.SX.sym("point_c", point_size(n_c, second_c) if n_c else 0)
+    ql, qld = ca.vertcat(ep, s, ec), ca.vertcat(edp, sdot_q, edc)
     rho_dot = ca.jacobian(rho, ql) @ qld
     vp, omp = wp[:3], wp[3:]
     w = ca.vertcat(Arel.T @ (vp + ca.cross(omp, rho) + rho_dot), Arel.T @ omp + A0.T @ (Q.T @ omD + omQ))
+    R, A = Rp + Ap @ rho, Ap @ Arel
+    if n_c:   # the child's frame from the joint frame J through the child's root point
+        rc, Uc, Thc, u2c = _point_split(ptc, n_c, second_c)
+        rho_c = rc + Uc @ ec + u2c(ec)
+        Dc = _rodrigues_vec(Thc @ ec)
+        omDc = _vee(Dc.T @ ca.reshape(ca.jacobian(ca.vec(Dc), ec) @ edc, 3, 3))
+        om_c = Dc @ (w[3:] - omDc)
+        v_c = Dc @ w[:3] - ca.cross(om_c, rho_c) - ca.jacobian(rho_c, ec) @ edc
+        w = ca.vertcat(v_c, om_c)
+        A = A @ Dc.T
+        R = R - A @ rho_c
     X = ca.jacobian(w, wp)
     g = X @ gp + ca.jacobian(w, ql) @ qld
-    L = ca.jacobian(w, ca.vertcat(edp, sd))
-    return ca.Function(f"kin_{key}", [Rp, Ap, wp, gp, ep, edp, s, sd, pt], [Rp + Ap @ rho, Ap @ Arel, w, g, X, L],
-                       ["R_p", "A_p", "w_p", "g_p", "eta_p", "etadot_p", "s", "sdot", "point"],
-                       ["R", "A", "w", "g", "X", "L"])
+    L = ca.jacobian(w, ca.vertcat(edp, sd, edc))
+    return ca.Function(f"kin_{key}", [Rp, Ap, wp, gp, ep, edp, s, sd, pt, ec, edc, ptc], [R, A, w, g, X, L],
+                       ["R_p", "A_p", "w_p", "g_p", "eta_p", "etadot_p", "s", "sdot", "point", "eta_c", "etadot_c",
+                        "point_c"], ["R", "A", "w", "g", "X", "L"])
 
 
 def _body_locals(bm) -> list:
@@ -337,9 +360,11 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
             Rp, Ap, wp, gp, ep, edp, J6p, Jep = state[j.parent]
             n_p = 0 if j.parent == "ground" else nmodes[j.parent]
             sec = j.parent != "ground" and second[j.parent]
-            key = (j.type, n_p, j.axis, j.quaternion, sec)
+            rooted = b.frame != "attached"          # the joint holds the child's root point, not its frame origin
+            n_c, sec_c = (n, second[b.name]) if rooted else (0, 0)
+            key = (j.type, n_p, j.axis, j.quaternion, sec, n_c, sec_c)
             if key not in kin_cache:
-                kin_cache[key] = _kin_step(len(kin_cache), j, n_p, sec)
+                kin_cache[key] = _kin_step(len(kin_cache), j, n_p, sec, n_c, sec_c)
             if "s" in d:
                 s, sd, scols = s_all[d["s"]], sd_all[d["s"]], [nu + c for c in d["s"]]
             elif "q" in d:
@@ -347,9 +372,11 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
             else:
                 s, sd, scols = ca.MX(0, 1), ca.MX(0, 1), []
             ptv = ca.MX(ca.DM(j.at)) if j.parent == "ground" else point_vec(j.parent, j.at, n_p)
-            R, A, w, g, X, L = kin_cache[key](Rp, Ap, wp, gp, ep, edp, s, sd, ptv)
-            # columns of (etadot_p, sdot): the parent's modal speeds, then the joint speeds
-            Jl = ca.vertcat(Jep, _select(scols, ncol))
+            child = (eta, etad, point_vec(b.name, ROOT_POINT, n)) if rooted else (ca.MX(0, 1), ca.MX(0, 1), ca.MX(0, 1))
+            R, A, w, g, X, L = kin_cache[key](Rp, Ap, wp, gp, ep, edp, s, sd, ptv, *child)
+            # columns of (etadot_p, sdot, etadot_c): the parent's modal speeds, the joint speeds, and (rooted
+            # children) the child's own modal speeds
+            Jl = ca.vertcat(Jep, _select(scols, ncol), _select(d["eta_u"], ncol) if rooted else ca.MX(0, ncol))
             J6 = X @ J6p + L @ Jl
         Je = _select(d["eta_u"], ncol)
         state[b.name] = (R, A, w, g, eta, etad, J6, Je)

@@ -174,11 +174,11 @@ def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
     axes = (2,) if scene.planar else (0, 1, 2)
     if scene.jointed and spec.frame == "tisserand":
         raise SceneError(f"{path}.frame: tisserand is not available for jointed bodies yet; use attached")
-    if scene.jointed and spec.frame != "attached" and spec.joint is not None and spec.joint.type != "free":
-        raise SceneError(f"{path}.frame: a body on a {spec.joint.type} joint hangs on its parent by its frame "
-                         f"origin, so it needs frame: attached (the {spec.frame} frame's origin is not the body's "
-                         f"root point), got {spec.frame}; a free-floating body (joint type free) may use "
-                         f"attached, centroidal, buckens or free_modes")
+    if scene.jointed and spec.frame != "attached" and spec.joint is not None and spec.joint.type != "free" \
+            and "root" not in body.points:
+        raise SceneError(f"{path}.frame: a body on a {spec.joint.type} joint in frame {spec.frame} hangs on its "
+                         f"joint by its material point 'root' (the frame's origin is elsewhere), and this "
+                         f"{spec.source_type} body has none: use frame: attached, or a beam (its root is x = 0)")
     body_t, caxes, inv = _basis(body, spec.frame, axes, path)
     report, drop = None, frozenset()
     if resolve_effects:

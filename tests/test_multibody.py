@@ -317,14 +317,46 @@ simulation: {{t_end: 2.0, n_output: 201, rtol: 1.0e-10, atol: 1.0e-12}}
 """
 
 
-@pytest.mark.parametrize("frame", ["centroidal", "buckens"])
-def test_a_jointed_body_hanging_on_a_joint_needs_the_attached_frame(frame):
-    """A revolute joint holds the child at its frame origin; another frame's origin is elsewhere (the
-    centroid), which would move the pivot: a clear error instead of that pendulum."""
+def _pendulum(frame):
+    from symflex.scene import parse_scene
+    text = PEND_FRAME.format(frame=frame).replace("simulation: {t_end: 1.0}", (
+        "  energy: {kind: energy}\nsimulation: {t_end: 2.0, n_output: 201, rtol: 1.0e-10, atol: 1.0e-12}"))
+    prep = prepare(parse_scene(text))
+    return simulate_scene(prep, build(prep))
+
+
+def test_a_jointed_body_in_another_frame_hangs_by_its_root_point():
+    """A revolute joint holds the beam by its root material point whatever the frame: in the centroidal
+    frame (the same modes, the origin at the centroid) the flexible pendulum swings exactly as in the
+    attached frame; in the Buckens frame (other shape functions) it conserves energy and stays close."""
+    att = _pendulum("attached")
+    cen = _pendulum("centroidal")
+    np.testing.assert_allclose(cen.output("angle"), att.output("angle"), rtol=0, atol=1e-9)
+    assert np.ptp(att.output("angle")) > 3.0                       # it swings through
+    buck = _pendulum("buckens")
+    E = buck.output("energy")
+    assert np.abs(E - E[0]).max() < 1e-8 * np.abs(E).max()
+    assert np.abs(buck.output("angle") - att.output("angle")).max() < 1e-3   # measured 2.5e-4 rad
+
+
+def test_a_body_without_a_root_point_needs_the_attached_frame():
     from symflex.scene import parse_scene
     from symflex.validate import SceneError
-    with pytest.raises(SceneError, match=rf"bodies\[0\]\.frame: a body on a revolute joint .* got {frame}"):
-        prepare(parse_scene(PEND_FRAME.format(frame=frame)))
+    text = """
+name: lumped_pend
+gravity: [0, -9.81, 0]
+bodies:
+  - name: cloud
+    lumped: {masses: [1.0, 1.0, 1.0], positions: [[0, 0], [0.5, 0], [1.0, 0.1]],
+             springs: [[0, 1, 1000.0], [1, 2, 1000.0], [0, 2, 1000.0]], modes: 1}
+    frame: centroidal
+    joint: {type: revolute, parent: ground, axis: [0, 0, 1]}
+planar: true
+outputs:
+  a: {kind: joint_coordinate, body: cloud}
+"""
+    with pytest.raises(SceneError, match=r"bodies\[0\]\.frame: .*material point 'root'"):
+        prepare(parse_scene(text))
 
 
 @pytest.mark.parametrize("frame", ["centroidal", "buckens"])
