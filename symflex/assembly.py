@@ -24,7 +24,7 @@ import numpy as np
 
 from . import expr as ex
 from .validate import SceneError
-from .model import (CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, bind_state, body_loads,
+from .model import (BAUMGARTE, CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, bind_state, body_loads,
                     common_output, damping_matrix, damping_names, equation_functions, half_quadratic,
                     output_function, point_param_names, point_params, point_size, stiffening_order)
 
@@ -247,8 +247,12 @@ def _body_function(key, bm, scene, p_names):
     Tb, Ub = low(eqs.kinetic_energy), low(eqs.strain_energy)
     energy = Tb + Ub - low(eqs.invariants.m) * ca.dot(g, R) - ca.dot(g, A @ low(eqs.first_moment))
     Pb, Hb = A @ low(eqs.linear_momentum), A @ low(eqs.angular_momentum)
-    return ca.Function(f"body_{key}", [t, w, e, ed, R, A, pb, p], [Mb, fb, Tb, Ub, energy, Pb, Hb + ca.cross(R, Pb)],
-                       ["t", "w", "eta", "etadot", "R", "A", "pb", "p"], ["M", "f", "T", "U", "energy", "P", "H"])
+    # Tisserand frames: h = Gamma(eta) etadot on the constraint axes, dh/dt = Bh etaddot + bias (0 rows otherwise)
+    h, Bh, hb = low(eqs.constraint), low(eqs.constraint_jacobian), low(eqs.constraint_bias)
+    return ca.Function(f"body_{key}", [t, w, e, ed, R, A, pb, p],
+                       [Mb, fb, Tb, Ub, energy, Pb, Hb + ca.cross(R, Pb), h, Bh, hb],
+                       ["t", "w", "eta", "etadot", "R", "A", "pb", "p"],
+                       ["M", "f", "T", "U", "energy", "P", "H", "h", "Bh", "hbias"])
 
 
 def _loop_function(key, lp, n_a: int, n_b: int, planar: bool, second=(0, 0)):
@@ -313,7 +317,10 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
     nq, nu, ns = len(x_q), len(x_u), len(presc)
     ncol = nu + ns
     t, x, p = ca.MX.sym("t"), ca.MX.sym("x", nq + nu), ca.MX.sym("p", len(p_names))
-    nl = sum(_loop_rows(lp, planar) for lp in scene.loops)
+    nl_loops = sum(_loop_rows(lp, planar) for lp in scene.loops)
+    tis_axes = {bm.spec.name: tuple(bm.equations.structure.constraint_axes) for bm in bodies}
+    nl = nl_loops + sum(len(a) for a in tis_axes.values())
+    tis_rows = []      # per Tisserand body: (h, dh/detadot on u, bias)
     acc_all = ca.MX.sym("acc", nu + nl)      # (udot, lambda): outputs that need them get them from the solve
     wdot = ca.MX.sym("wdot", nu)             # the DAE's udot: M udot is summed body by body, M never formed
     Mw = ca.MX(nu, 1)
@@ -384,7 +391,10 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         if bkey not in body_cache:
             body_cache[bkey] = _body_function(len(body_cache), bm, scene, p_names)
         pb = pslice([f"{b.name}.{nm}" for nm in _body_locals(bm)])
-        Mb, fb, Tb, Ub, Eb, Pb, Hb = body_cache[bkey](t, w, eta, etad, R, A, pb, p)
+        Mb, fb, Tb, Ub, Eb, Pb, Hb, hT, BhT, hbT = body_cache[bkey](t, w, eta, etad, R, A, pb, p)
+        if tis_axes[b.name]:
+            BT = BhT @ Je
+            tis_rows.append((hT, BT[:, :nu], hbT + (BT[:, nu:] @ sdd_all if ns else 0)))
         Jb = ca.vertcat(J6[kept, :], Je)
         gb = ca.vertcat(g[kept], ca.MX.zeros(n))
         Ju, Js = Jb[:, :nu], Jb[:, nu:]
@@ -410,7 +420,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
                 f[k] += ex.to_casadi(j.value, env)
 
     # loop-closure joints: B udot + bias + 2 a phidot + a^2 phi = 0 with B = dphidot/du
-    if nl:
+    if nl_loops:
         rows = []          # per loop joint: (phi, phidot, dphidot/d(u, sdot), bias)
         for i, lp in enumerate(scene.loops):
             ends = []
@@ -433,10 +443,17 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         alpha = p[pidx["loop_stabilization"]]
         stab = 2 * alpha * phid + alpha * alpha * phi
         if ns:
-            reac += Bs.T @ lam
+            reac += Bs.T @ lam[:nl_loops]
     else:
         phi = phid = bias = stab = ca.MX(0, 1)
         B = ca.MX(0, nu)
+    # Tisserand frames (velocity-level conditions, stabilised like the one-body models): after the loops' rows
+    B_loops = B
+    if tis_rows:
+        h_t, B_t, b_t = (ca.vertcat(*c) for c in zip(*tis_rows))
+        B, bias, stab = ca.vertcat(B, B_t), ca.vertcat(bias, b_t), ca.vertcat(stab, BAUMGARTE * h_t)
+    else:
+        h_t, B_t = ca.MX(0, 1), ca.MX(0, nu)
 
     # qdot from u
     qdot = ca.MX.zeros(nq)
@@ -483,24 +500,42 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
 
     # small systems: inline everything into SX (exact Jacobians, fastest evaluation)
     flops = sum((len(kept) + nmodes[bm.spec.name]) * nu * nu for bm in bodies)
-    parts = [M, f, qdot, B, bias, stab, phi, phid, yv]
+    parts = [M, f, qdot, B, bias, stab, phi, phid, yv, B_loops, h_t, B_t]
     if scene.assembly == "inline" or scene.assembly == "auto" and flops <= EXPAND_LIMIT:
         core = ca.Function("core", [t, x, p, acc_all], parts)
         t, x, p = ca.SX.sym("t"), ca.SX.sym("x", nq + nu), ca.SX.sym("p", len(p_names))
         acc_all = ca.SX.sym("acc", nu + nl)
-        M, f, qdot, B, bias, stab, phi, phid, yv = core(t, x, p, acc_all)
+        M, f, qdot, B, bias, stab, phi, phid, yv, B_loops, h_t, B_t = core(t, x, p, acc_all)
         wdot = Mw = None
     x_names = x_q + x_u
     lam_names = [f"{lp.name}.lambda_{i + 1}" for lp in scene.loops for i in range(_loop_rows(lp, planar))]
+    lam_names += [f"{b}.lambda_{'xyz'[a]}" for b, axes in tis_axes.items() for a in axes]
     jac = scene.jacobian if isinstance(M, ca.SX) else "finite_difference"
-    fns, z_names, mx = equation_functions(name, t, x, p, qdot, M, f, B, bias, phi, None, x_names, lam_names,
-                                          jac, stab=stab, Mw=(wdot, Mw) if Mw is not None else None)
-    if nl:
-        fns["loops"] = ca.Function(f"{name}_loops", [t, x, p], [phi, phid, B], ["t", "x", "p"],
+    fns, z_names, mx = equation_functions(name, t, x, p, qdot, M, f, B, bias, ca.vertcat(phi, h_t), None, x_names,
+                                          lam_names, jac, stab=stab, Mw=(wdot, Mw) if Mw is not None else None)
+    if nl_loops:
+        fns["loops"] = ca.Function(f"{name}_loops", [t, x, p], [phi, phid, B_loops], ["t", "x", "p"],
                                    ["phi", "phidot", "B"])
+    if h_t.numel():
+        # consistent initial rates: h is linear in the modal rates; the rotation modes (the last modes of each
+        # Tisserand body, frames.add_rotation_modes) take what makes it zero
+        rot = [cidx[b]["eta_u"][len(cidx[b]["eta_u"]) - len(axes):] for b, axes in tis_axes.items() if axes]
+        rot = [c for cols in rot for c in cols]
+        delta = -ca.solve(B_t[:, rot], h_t)
+        xn = x + ca.vertcat(ca.MX(nq, 1) if isinstance(x, ca.MX) else ca.SX(nq, 1),
+                            _scatter(rot, nu, delta))
+        fns["tisserand_project"] = ca.Function(f"{name}_tisserand_project", [t, x, p], [xn], ["t", "x", "p"], ["x_projected"])
     fns["outputs"] = output_function(name, t, x, p, acc_all, [yv] if ys else [], mx)
     layout = Layout("multibody", tuple(x_names), tuple(z_names), tuple(p_names), tuple(y_names), nq, nu, 0, nl)
     return CasadiModel(name, layout, fns)
+
+
+def _scatter(cols, n: int, v):
+    """The length-n vector with v at the positions ``cols`` (zeros elsewhere)."""
+    out = type(v).zeros(n, 1)
+    for k, c in enumerate(cols):
+        out[c] = v[k]
+    return out
 
 
 def _loop_rows(lp, planar: bool) -> int:

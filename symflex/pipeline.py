@@ -172,8 +172,6 @@ def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
     if scene.planar:
         _check_planar(body, scene)
     axes = (2,) if scene.planar else (0, 1, 2)
-    if scene.jointed and spec.frame == "tisserand":
-        raise SceneError(f"{path}.frame: tisserand is not available for jointed bodies yet; use attached")
     if scene.jointed and spec.frame != "attached" and spec.joint is not None and spec.joint.type != "free" \
             and "root" not in body.points:
         raise SceneError(f"{path}.frame: a body on a {spec.joint.type} joint in frame {spec.frame} hangs on its "

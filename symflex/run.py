@@ -57,6 +57,8 @@ def consistent_x0(prep: Prepared, model: LoadedModel, p: np.ndarray) -> np.ndarr
     x0 = initial_x(prep.scene, model.layout)
     if model.layout.kind == "multibody":
         from .assembly import fit_loops
+        if any(pt.spec.frame == "tisserand" for pt in prep.parts):
+            x0 = np.array(model.function("tisserand_project")(0.0, x0, p)).ravel()
         return fit_loops(model.function("loops") if prep.scene.loops else None, model.layout, prep.scene, x0, p)
     return project_constraint(model, x0, p)
 

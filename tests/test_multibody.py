@@ -339,6 +339,20 @@ def test_a_jointed_body_in_another_frame_hangs_by_its_root_point():
     assert np.abs(buck.output("angle") - att.output("angle")).max() < 1e-3   # measured 2.5e-4 rad
 
 
+def test_tisserand_pendulum_is_the_buckens_pendulum():
+    """A jointed beam in the Tisserand frame (rotation fields appended, h = Gamma(eta) etadot = 0 held by
+    multipliers, rotation-mode rates projected at t = 0) against the Buckens frame (rigid-orthogonal modes,
+    no constraint): for modes in one direction G = 0 and the two conditions coincide, so the two
+    formulations must give one motion (measured 3.5e-11 rad); energy is conserved."""
+    tis = _pendulum("tisserand")
+    buck = _pendulum("buckens")
+    np.testing.assert_allclose(tis.output("angle"), buck.output("angle"), rtol=0, atol=1e-8)
+    E = tis.output("energy")
+    assert np.abs(E - E[0]).max() < 1e-8 * np.abs(E).max()
+    assert "beam.lambda_z" in tis.layout.z                         # the multiplier of the z condition
+    assert len(tis.layout.x) == len(buck.layout.x) + 2             # and the rotation mode (eta, etadot)
+
+
 def test_a_body_without_a_root_point_needs_the_attached_frame():
     from symflex.scene import parse_scene
     from symflex.validate import SceneError
@@ -359,7 +373,7 @@ outputs:
         prepare(parse_scene(text))
 
 
-@pytest.mark.parametrize("frame", ["centroidal", "buckens"])
+@pytest.mark.parametrize("frame", ["centroidal", "buckens", "tisserand"])
 def test_free_root_in_another_frame_carries_its_children_and_conserves(frame):
     """A free-floating flexible beam in the centroidal or Buckens frame with a rigid body on a material
     point: energy and angular momentum stay constant (tumbling in 3-D)."""
