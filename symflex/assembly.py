@@ -522,8 +522,7 @@ def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
         rot = [cidx[b]["eta_u"][len(cidx[b]["eta_u"]) - len(axes):] for b, axes in tis_axes.items() if axes]
         rot = [c for cols in rot for c in cols]
         delta = -ca.solve(B_t[:, rot], h_t)
-        xn = x + ca.vertcat(ca.MX(nq, 1) if isinstance(x, ca.MX) else ca.SX(nq, 1),
-                            _scatter(rot, nu, delta))
+        xn = x + ca.vertcat(type(x)(nq, 1), _scatter(rot, nu, delta))
         fns["tisserand_project"] = ca.Function(f"{name}_tisserand_project", [t, x, p], [xn], ["t", "x", "p"], ["x_projected"])
     fns["outputs"] = output_function(name, t, x, p, acc_all, [yv] if ys else [], mx)
     layout = Layout("multibody", tuple(x_names), tuple(z_names), tuple(p_names), tuple(y_names), nq, nu, 0, nl)

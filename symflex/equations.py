@@ -20,12 +20,11 @@ from __future__ import annotations
 
 import itertools
 import logging
-import math
 from dataclasses import dataclass, field
 
 import sympy as sp
 
-from .layout import SYM_PAIRS, Structure, forced_value, invariant_entries, sorted_indices
+from .layout import SYM_PAIRS, Structure, forced_value, invariant_entries, multiplicity, sorted_indices
 
 log = logging.getLogger(__name__)
 
@@ -107,10 +106,7 @@ def symmetric_form(entries: dict, eta, zero):
     sorted index tuples (each entry times its number of distinct orderings)."""
     out = zero
     for ix, val in entries.items():
-        mult = math.factorial(len(ix))
-        for c in set(ix):
-            mult //= math.factorial(ix.count(c))
-        out = out + mult * val * sp.Mul(*[eta[i] for i in ix])
+        out = out + multiplicity(ix) * val * sp.Mul(*[eta[i] for i in ix])
     return out
 
 

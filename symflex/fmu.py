@@ -49,8 +49,8 @@ def _num(v) -> str:
     return "%.17g" % float(v)
 
 
-def model_description(name: str, scene: Scene, layout, p, x0, h_max: float, guid: str) -> tuple[str, list]:
-    """The modelDescription.xml text and the variable table (name, value reference, causality)."""
+def model_description(name: str, scene: Scene, layout, p, x0, h_max: float, guid: str) -> str:
+    """The modelDescription.xml text (variables by value reference: outputs, states, parameters, rk_max_step)."""
     variables = []
     for i, nm in enumerate(layout.y):
         variables.append(dict(name=nm, vr=i, causality="output", variability="continuous", initial=None, start=None,
@@ -70,7 +70,7 @@ def model_description(name: str, scene: Scene, layout, p, x0, h_max: float, guid
         name=name, guid=guid, scene=scene.name, version=__version__, t0="0", t_end=_num(sim.t_end),
         step=_num(sim.t_end / max(sim.n_output - 1, 1)), variables=variables,
         outputs=list(range(1, ny + 1)))
-    return text, variables
+    return text
 
 
 def export_fmu(scene: Scene, out: Path, cache: Path | None = None, progress=None) -> Path:
@@ -91,7 +91,7 @@ def export_fmu(scene: Scene, out: Path, cache: Path | None = None, progress=None
     h_max = sim.t_end / max(sim.n_output - 1, 1) / sim.rk_steps
     guid = "{" + hashlib.sha256("|".join([b.manifest["digest"], *map(_num, p), *map(_num, x0), _num(h_max)])
                                 .encode()).hexdigest()[:32] + "}"
-    xml, _ = model_description(name, scene, lay, p, x0, h_max, guid)
+    xml = model_description(name, scene, lay, p, x0, h_max, guid)
     csrc = _env().get_template("fmu.c.j2").render(
         name=name, NAME=name.upper(), guid=guid, h_max=_num(h_max),
         x0=", ".join(map(_num, x0)), p=", ".join(map(_num, p)))

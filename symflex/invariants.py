@@ -7,13 +7,12 @@ masses, quadrature rules and consistent finite-element mass matrices.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 
-from .bodies.base import ModalBody
+from .bodies.base import ModalBody, symmetrize
 
 # Levi-Civita symbol, eps[a, b, c]
 EPS = np.zeros((3, 3, 3))
@@ -93,12 +92,6 @@ def _bilinear_inertia(D: np.ndarray) -> np.ndarray:
     return np.trace(D, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) - _sym3(D)
 
 
-def _sym_modes(a: np.ndarray, k: int) -> np.ndarray:
-    """The mean of ``a`` over the permutations of its first ``k`` (mode) axes."""
-    perms = list(itertools.permutations(range(k)))
-    return sum(np.transpose(a, p + tuple(range(k, a.ndim))) for p in perms) / len(perms)
-
-
 def _apply_mass(Ms, F: np.ndarray) -> np.ndarray:
     """The mass form applied along the node axis (-2) of F[..., N, 3]."""
     if not sp.issparse(Ms):
@@ -119,21 +112,22 @@ def _fourth_order_invariants(body: ModalBody, Ms, r: np.ndarray) -> dict:
     C4 = np.einsum("pa,ijklpb->ijklab", r, Mp4)               # int r_a psi4_ijklb dm
     name = body.name
     scale = max(np.abs(D12).max(), np.abs(D22).max() * max(np.abs(r).max(), 1e-300), 1e-300)
-    for what, val in (("integral(psi . psi2 dm)", np.trace(D12, axis1=-2, axis2=-1)),
-                      ("integral(psi2 x psi2 dm)", np.einsum("abc,ijklbc->ijkla", EPS, D22)),
-                      ("integral(r x psi4 dm)", np.einsum("abc,ijklbc->ijkla", EPS, C4))):
-        if np.abs(val).max() > 1e-9 * scale * (max(np.abs(r).max(), 1.0) if "psi4" in what else 1.0):
+    for what, val, ref in (("integral(psi . psi2 dm)", np.trace(D12, axis1=-2, axis2=-1), scale),
+                           ("integral(psi2 x psi2 dm)", np.einsum("abc,ijklbc->ijkla", EPS, D22), scale),
+                           ("integral(r x psi4 dm)", np.einsum("abc,ijklbc->ijkla", EPS, C4),
+                            scale * max(np.abs(r).max(), 1.0))):
+        if np.abs(val).max() > 1e-9 * ref:
             raise ValueError(f"{name}: fourth-order shapes with {what} != 0 are not supported "
                              "(only straight beams along x, bending transversally)")
-    J3 = _sym_modes(_bilinear_inertia(D12), 3)
-    J4 = _sym_modes(0.25 * _bilinear_inertia(D22) + _bilinear_inertia(C4) / 12.0, 4)
+    J3 = symmetrize(_bilinear_inertia(D12), 3)
+    J4 = symmetrize(0.25 * _bilinear_inertia(D22) + _bilinear_inertia(C4) / 12.0, 4)
     S4 = Mp4.sum(axis=-2) / 24.0
     cross = np.einsum("abc,ijpb,kpc->ijka", EPS, Mp2, phi)    # int psi2_ij x phi_k dm
     G3 = 0.5 * cross - 0.5 * (cross.transpose(1, 2, 0, 3) + cross.transpose(0, 2, 1, 3))
     G3 = 0.5 * (G3 + G3.transpose(1, 0, 2, 3))
     P = np.trace(D22, axis1=-2, axis2=-1)                     # int psi2_ab . psi2_cd dm
     Me2 = 0.5 * (P.transpose(0, 2, 1, 3) + P.transpose(0, 2, 3, 1))
-    K4 = np.zeros(P.shape) if body.quartic_stiffness is None else _sym_modes(np.asarray(body.quartic_stiffness), 4)
+    K4 = np.zeros(P.shape) if body.quartic_stiffness is None else symmetrize(np.asarray(body.quartic_stiffness), 4)
     return dict(S4=S4, J3=J3, J4=J4, G3=G3, Me2=Me2, K4=K4)
 
 

@@ -8,6 +8,7 @@ numbers go in a parameter vector whose layout :func:`free_entries` gives.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,6 +72,14 @@ class Structure:
 def sorted_indices(n: int, k: int) -> list[tuple]:
     """Mode index tuples i1 <= i2 <= ... <= ik (one per entry of a symmetric k-tensor)."""
     return list(itertools.combinations_with_replacement(range(n), k))
+
+
+def multiplicity(ix: tuple) -> int:
+    """The number of distinct orderings of a sorted mode-index tuple (its weight in a symmetric form)."""
+    m = math.factorial(len(ix))
+    for c in set(ix):
+        m //= math.factorial(ix.count(c))
+    return m
 
 
 def _ix(idx) -> str:

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from . import expr as ex
-from .layout import sorted_indices
+from .layout import multiplicity, sorted_indices
 from .scene import Scene
 
 if TYPE_CHECKING:   # sympy is imported only where equations are derived or lowered (not by a cached run)
@@ -115,11 +115,8 @@ def half_quadratic(W, eta, n: int, order: int = 2):
     if order >= 4:
         base = 3 * n * n
         for k, ix in enumerate(sorted_indices(n, 4)):
-            mult = math.factorial(4)
-            for c in set(ix):
-                mult //= math.factorial(ix.count(c))
             mono = eta[ix[0]] * eta[ix[1]] * eta[ix[2]] * eta[ix[3]]
-            out = out + (mult / 24.0) * mono * W[base + 3 * k:base + 3 * k + 3]
+            out = out + (multiplicity(ix) / 24.0) * mono * W[base + 3 * k:base + 3 * k + 3]
     return out
 
 

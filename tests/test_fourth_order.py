@@ -160,12 +160,11 @@ def test_modes_at_a_spin_rate_are_the_rotating_beams_modes():
     """The Ritz modes at Omega = 3 rad/s have the rotating beam's frequencies (the rigid-segment
     chain linearized about the same spin, 80 segments, converging like 1/N^2)."""
     body = spin_beam(stiffening_order=2, spin=(0.0, 0.0, 3.0))
-    chain = ref_model.Chain(80, **{k: B[k] for k in ("L", "E", "rho", "A", "I")})
-    f_ref = np.sort(chain.linear_frequencies(Omega=3.0))[:3] / (2 * np.pi)
-    f_ref80 = f_ref
-    f_ref40 = np.sort(ref_model.Chain(40, **{k: B[k] for k in ("L", "E", "rho", "A", "I")})
-                      .linear_frequencies(Omega=3.0))[:3] / (2 * np.pi)
-    f_rich = (4 * f_ref80 - f_ref40) / 3
+
+    def chain_hz(n_segments):
+        chain = ref_model.Chain(n_segments, **{k: B[k] for k in ("L", "E", "rho", "A", "I")})
+        return np.sort(chain.linear_frequencies(Omega=3.0))[:3] / (2 * np.pi)
+    f_rich = (4 * chain_hz(80) - chain_hz(40)) / 3              # Richardson: the chain converges like 1/N^2
     np.testing.assert_allclose(body.frequencies_hz[:3], f_rich, rtol=2e-4)
     # and they differ from the modes at rest by more than that
     rest = spin_beam(stiffening_order=2)

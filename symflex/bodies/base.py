@@ -14,9 +14,16 @@ finite-element mass matrices (full mass form) are treated alike.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+
+
+def symmetrize(a: np.ndarray, k: int) -> np.ndarray:
+    """The mean of ``a`` over the permutations of its first ``k`` (mode) axes."""
+    perms = list(itertools.permutations(range(k)))
+    return sum(np.transpose(a, p + tuple(range(k, a.ndim))) for p in perms) / len(perms)
 
 
 @dataclass(frozen=True)

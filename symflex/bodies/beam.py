@@ -13,14 +13,13 @@ cancels for large ``b``.
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
 
-from .base import MaterialPoint, ModalBody
+from .base import MaterialPoint, ModalBody, symmetrize
 
 __all__ = ["beam_body", "beam_roots", "beam_shape"]
 
@@ -226,11 +225,6 @@ def _foreshortening(cat, ends, xi, L, n_gauss=24):
     return psi2
 
 
-def _sym4(a: np.ndarray) -> np.ndarray:
-    """The mean of ``a`` over the 24 permutations of its first four axes."""
-    return sum(np.transpose(a, perm + tuple(range(4, a.ndim))) for perm in itertools.permutations(range(4))) / 24.0
-
-
 def _fourth_order(cat, ends, L, xi, w, xi_pts, T):
     """Fourth-order shapes at the nodes and points, and the quartic stiffness, of the modes ``T``
     (columns: combinations of the catalogue's analytic modes; one bending plane, no axial modes).
@@ -257,7 +251,7 @@ def _fourth_order(cat, ends, L, xi, w, xi_pts, T):
 
     b = slopes(xi)
     a = T.T @ np.stack([beam_shape(ends, c[2], xi)[2] / L**2 for c in cat])
-    K4 = 12.0 * EI * _sym4(np.einsum("iq,jq,kq,lq,q->ijkl", a, a, b, b, L * w, optimize=True))
+    K4 = 12.0 * EI * symmetrize(np.einsum("iq,jq,kq,lq,q->ijkl", a, a, b, b, L * w, optimize=True), 4)
     return psi4(xi), psi4(np.asarray(xi_pts, dtype=float)), K4
 
 
