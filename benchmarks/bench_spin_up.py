@@ -32,7 +32,7 @@ from scipy.integrate import solve_ivp
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from symflex.model import initial_state  # noqa: E402
+from symflex.initial import initial_state  # noqa: E402
 from symflex.pipeline import build, parameter_vector, prepare  # noqa: E402
 from symflex.prune import c_time_per_evaluation  # noqa: E402
 from symflex.run import load_model, simulate_scene  # noqa: E402
@@ -55,7 +55,7 @@ def main():
     # baseline: Python in the loop (scipy RK45 calling the compiled ODE through CasADi's Python API)
     model = load_model(b)
     p = parameter_vector(prep, model.layout)
-    x0 = initial_state(model.layout, prep.scene, model.layout.n_modes)
+    x0 = initial_state(model.layout, prep.scene)
     ode = model.function("ode")
     i_tip = model.layout.y.index("tip_deflection")
     fo = model.function("outputs")

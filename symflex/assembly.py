@@ -1,643 +1,361 @@
-"""Bodies joined by joints: assembly in joint coordinates by velocity projection.
+"""The assembly of a tree of bodies (see :mod:`symflex.system`): one pass over the bodies in tree
+order, then the joint drives, the constraint rows (loop joints, Tisserand frames), qdot and the
+outputs, then the named functions (:mod:`symflex.functions`).
 
-Each body keeps its own sympy equations ``M_b wdot_b = f_b`` in its body frame
-(w_b = (v_b, omega_b, etadot_b)); the system is composed in CasADi from small
-functions per joint, per body structure and per loop joint, where expression
-swell does not bite::
-
-    w_b = J_b(q) u + (prescribed-joint terms),   wdot_b = J_b udot + gamma_b
-    M = sum_b J_b^T M_b J_b,                     f = sum_b J_b^T (f_b - M_b gamma_b) + Q_drive
-
-This is Kane's method with the Boltzmann-Hamel body equations as the
-generalized inertia and active forces (docs/multibody.md explains the choice).
-Kinematics are recursive: a child's frame origin sits at a material point of
-its parent, displaced by the parent's deformation there, and turned by the
-small rotation of the parent's cross-section (the mode shapes' slopes).
+Kinematics are recursive: a child's frame origin sits at a material point of its parent, displaced
+by the parent's deformation there, and turned by the small rotation of the parent's cross-section
+(the mode shapes' slopes).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import casadi as ca
-import numpy as np
 
 from . import expr as ex
-from .validate import SceneError
-from .model import (BAUMGARTE, CasadiModel, Layout, _quat_matrix, _quat_rate, _rodrigues, bind_state, body_loads,
-                    common_output, damping_matrix, damping_names, equation_functions, half_quadratic,
-                    output_function, point_param_names, point_params, point_size, stiffening_order)
-
-@dataclass(frozen=True)
-class BodyModel:
-    """One body of a jointed scene, ready for assembly."""
-
-    spec: object          # scene BodySpec
-    body: object          # ModalBody in its frame's basis
-    equations: object     # BodyEquations
-
-
-def _vee(S):
-    return ca.vertcat(S[2, 1], S[0, 2], S[1, 0])
-
-
-ROOT_POINT = "root"   # the material point by which a body in a non-attached frame hangs on its joint
-
-
-def points_needed(scene) -> dict:
-    """Material points each body must carry in the parameter vector: {body: sorted names}."""
-    need = {b.name: set() for b in scene.bodies}
-    for b in scene.bodies:
-        j = b.joint
-        if j is not None and j.parent != "ground":
-            need[j.parent].add(j.at)
-        if j is not None and j.type != "free" and b.frame != "attached":
-            need[b.name].add(ROOT_POINT)
-    for ld in scene.loads:
-        if ld.point:
-            need[ld.body].add(ld.point)
-    for o in scene.outputs:
-        if o.point:
-            need[o.body].add(o.point)
-        need[o.body].update(o.points)
-    for lp in scene.loops:
-        need[lp.body_a].add(lp.point_a)
-        if lp.body_b != "ground":
-            need[lp.body_b].add(lp.point_b)
-    return {k: sorted(v) for k, v in need.items()}
-
-
-def _second(bm) -> int:
-    """The order (0, 2 or 4) of the displacement series the body's points carry and its joints follow
-    (geometric stiffening: second-order shapes, and with ``stiffening_order: 4`` fourth-order ones)."""
-    if bm.body.second_order is None:
-        return 0
-    order = stiffening_order(bm.equations.structure)
-    return 2 if order == 4 and bm.body.fourth_order is None else order
-
-
-def _point_split(pt, n: int, second: int):
-    """(r, U, Th, u2(eta)) of a point parameter vector laid out as ``point_param_names``; u2 is the
-    higher-order displacement (``second``: its order, 0 for none)."""
-    r = pt[:3]
-    U = ca.reshape(pt[3:3 + 3 * n], 3, n)
-    Th = ca.reshape(pt[3 + 3 * n:3 + 6 * n], 3, n)
-
-    def u2(eta):
-        return half_quadratic(pt[3 + 6 * n:], eta, n, second) if second else 0
-    return r, U, Th, u2
-
-
-def parameter_layout(scene, bodies: list[BodyModel]) -> tuple:
-    names = []
-    pts = points_needed(scene)
-    for bm in bodies:
-        pre = f"{bm.spec.name}."
-        n = bm.equations.structure.n_modes
-        names += [pre + nm for nm in _body_locals(bm)]
-        for pt in pts[bm.spec.name]:
-            names += point_param_names(pre, pt, n, _second(bm))
-    names += [f"param.{k}" for k in scene.parameters]
-    if any(scene.gravity):
-        names += ["g_x", "g_y", "g_z"]
-    if scene.loops:
-        names.append("loop_stabilization")
-    return tuple(names)
-
+from .bodyfn import body_function
+from .functions import BAUMGARTE, equation_functions, output_function, state_jacobian, symbolic_jacobian
+from .kinematics import kin_step, motion_function, quat_matrix, quat_rate, rodrigues
+from .loops import loop_function, loop_rows
+from .model import CasadiModel, Layout
+from .outputs import output_expressions
+from .system import coordinates, parameter_layout, scatter, select
 
 EXPAND_LIMIT = 1000  # dense flops of the assembly (sum over bodies of rows * n_u^2) up to which it is inlined to SX
 
 
-def _coordinates(scene, bodies):
-    """State names and, per body, the index lists of its joint coordinates/speeds and modal ones."""
-    x_q, x_u, presc = [], [], []
-    idx = {}
-    for bm in bodies:
-        b, j = bm.spec, bm.spec.joint
-        n = bm.equations.structure.n_modes
-        d = {}
-        if j.type == "free":
-            d["q"] = list(range(len(x_q), len(x_q) + 7))
-            d["u"] = list(range(len(x_u), len(x_u) + 6))
-            x_q += [f"{b.name}.R_{a}" for a in "xyz"] + [f"{b.name}.quat_{a}" for a in "wxyz"]
-            x_u += [f"{b.name}.v_{a}" for a in "xyz"] + [f"{b.name}.omega_{a}" for a in "xyz"]
-        elif j.type in ("revolute", "prismatic"):
-            if j.drive == "prescribed":
-                d["s"] = [len(presc)]
-                presc.append(bm)
-            else:
-                d["q"], d["u"] = [len(x_q)], [len(x_u)]
-                x_q.append(f"{b.name}.q")
-                x_u.append(f"{b.name}.u")
-        elif j.type == "spherical":
-            d["q"] = list(range(len(x_q), len(x_q) + 4))
-            d["u"] = list(range(len(x_u), len(x_u) + 3))
-            x_q += [f"{b.name}.quat_rel_{a}" for a in "wxyz"]
-            x_u += [f"{b.name}.omega_rel_{a}" for a in "xyz"]
-        d["eta_q"] = list(range(len(x_q), len(x_q) + n))
-        d["eta_u"] = list(range(len(x_u), len(x_u) + n))
-        x_q += [f"{b.name}.eta_{i+1}" for i in range(n)]
-        x_u += [f"{b.name}.etadot_{i+1}" for i in range(n)]
-        idx[b.name] = d
-    return x_q, x_u, presc, idx
+class Assembler:
+    """The state of one assembly (built once by :func:`symflex.system.build_system`)."""
 
+    def __init__(self, name, scene, bodies, probe=None, explicit="auto"):
+        self.name, self.scene, self.bodies, self.probe = name, scene, tuple(bodies), probe or {}
+        self.explicit = explicit
+        self.planar = scene.planar
+        self.layout = parameter_layout(scene, self.bodies)
+        self.co = coordinates(self.bodies, self.planar)
+        self.nq, self.nu, self.ns = len(self.co.x_q), len(self.co.x_u), len(self.co.presc)
+        self.ncol = self.nu + self.ns
+        self.t, self.x, self.p = ca.MX.sym("t"), ca.MX.sym("x", self.nq + self.nu), ca.MX.sym("p", len(self.layout))
+        self.nl_loops = sum(loop_rows(lp, self.planar) for lp in scene.loops)
+        self.tis_axes = {sb.name: tuple(sb.equations.structure.constraint_axes) for sb in self.bodies}
+        self.nl = self.nl_loops + sum(len(a) for a in self.tis_axes.values())
+        self.acc_all = ca.MX.sym("acc", self.nu + self.nl)   # (udot, lambda) for outputs that need them
+        self.wdot = ca.MX.sym("wdot", self.nu)             # the DAE's udot: M udot summed body by body
+        self.Mw = ca.MX(self.nu, 1)
+        self.acc, self.lam = self.acc_all[:self.nu], self.acc_all[self.nu:]
+        self.q, self.u = self.x[:self.nq], self.x[self.nq:]
+        self.kept = [0, 1, 5] if self.planar else [0, 1, 2, 3, 4, 5]
+        self.M, self.f = ca.MX(self.nu, self.nu), ca.MX(self.nu, 1)
+        self.reac = ca.MX(self.ns, 1)        # prescribed joints' generalized reactions
+        self.root_reac = {}                  # bodies on a prescribed motion: body-frame reactions (kept rows)
+        self.h = {}                          # Tisserand bodies: h on their constraint axes
+        self.tis_rows, self.terms, self.links = [], [], []
+        self.Q = ca.MX(self.nu, 1)           # generalized joint-drive forces
+        self.energy, self.Tsum, self.Usum = 0, 0, 0
+        self.PN, self.HN = ca.MX.zeros(3), ca.MX.zeros(3)
+        self.state = {"ground": (ca.MX.zeros(3), ca.MX.eye(3), ca.MX.zeros(6), ca.MX.zeros(6), ca.MX(0, 1),
+                                 ca.MX(0, 1), ca.MX(6, self.ncol), ca.MX(0, self.ncol))}
+        self.kin_cache, self.body_cache = {}, {}
+        self.pvals = {k: self.p[self.layout.parameter(k)] for k in scene.parameters}
 
-def _kin_step(key, j, n_p: int, second: int = 0, n_c: int = 0, second_c: int = 0):
-    """SX function of one joint's kinematic step, from the parent's pose and body-frame velocities
-    w_p = (v_p, omega_p) and their bias derivative g_p (the part of dw_p/dt not due to udot) to the
-    child's, with the partial derivatives the recursive Jacobian needs::
+    # -- inputs ---------------------------------------------------------------------------------
+    def pslice(self, idx):
+        return self.p[idx] if idx else ca.MX(0, 1)
 
-        (R_p, A_p, w_p, g_p, eta_p, etadot_p, s, sdot, point) -> (R, A, w, g, X = dw/dw_p, L = dw/d(etadot_p, sdot))
+    def point_vec(self, sb, pt):
+        return self.pslice(self.layout.point_block(sb.name, pt))
 
-    A_rel = D(Th eta_p) Q(s) A0, rho = r + U eta_p (+ 1/2 eta_p^T w eta_p with second-order shapes)
-    (+ D axis s, prismatic);
-    v = A_rel^T (v_p + omega_p x rho + rho_dot), omega = A_rel^T omega_p + A0^T (Q^T omega_D + omega_Q).
+    def by_name(self, name):
+        return next(sb for sb in self.bodies if sb.name == name)
 
-    With ``n_c`` > 0 the child's frame is not attached at the joint (centroidal, Buckens, free-mode
-    frames): the joint holds the child's root material point rho_c = r_c + U_c eta_c (+ higher orders),
-    turned by D_c = D(Th_c eta_c), so the child's frame is A = A_J D_c^T, R = R_J - A rho_c, and the
-    child's own modal coordinates and rates (extra inputs eta_c, etadot_c, point_c) enter w, g and L.
-    """
-    ns, nsd = {"revolute": (1, 1), "prismatic": (1, 1), "spherical": (4, 3)}.get(j.type, (0, 0))
-    Rp, Ap = ca.SX.sym("R_p", 3), ca.SX.sym("A_p", 3, 3)
-    wp, gp = ca.SX.sym("w_p", 6), ca.SX.sym("g_p", 6)
-    ep, edp = ca.SX.sym("eta_p", n_p), ca.SX.sym("etadot_p", n_p)
-    s, sd = ca.SX.sym("s", ns), ca.SX.sym("sdot", nsd)
-    pt = ca.SX.sym("point", point_size(n_p, second))
-    r, U, Th, u2 = _point_split(pt, n_p, second)
-    rho = r + U @ ep + u2(ep)
-    if n_p:
-        D = _rodrigues_vec(Th @ ep)
-        omD = _vee(D.T @ ca.reshape(ca.jacobian(ca.vec(D), ep) @ edp, 3, 3))
-    else:
-        D, omD = ca.SX.eye(3), ca.SX.zeros(3)
-    A0 = _quat_matrix(ca.DM(j.quaternion))
-    k = ca.DM(j.axis)
-    Q, omQ, sdot_q = ca.SX.eye(3), ca.SX.zeros(3), sd
-    if j.type == "revolute":
-        Q, omQ = _rodrigues(k, s[0]), k * sd[0]
-    elif j.type == "spherical":
-        Q, omQ, sdot_q = _quat_matrix(s), sd, _quat_rate(s, sd)
-    elif j.type == "prismatic":
-        rho = rho + D @ (k * s[0])
-    Arel = D @ Q @ A0
-    ec, edc = ca.SX.sym("eta_c", n_c), ca.SX.sym("etadot_c", n_c)
-    ptc = ca.SX.sym("point_c", point_size(n_c, second_c) if n_c else 0)
-    ql, qld = ca.vertcat(ep, s, ec), ca.vertcat(edp, sdot_q, edc)
-    rho_dot = ca.jacobian(rho, ql) @ qld
-    vp, omp = wp[:3], wp[3:]
-    w = ca.vertcat(Arel.T @ (vp + ca.cross(omp, rho) + rho_dot), Arel.T @ omp + A0.T @ (Q.T @ omD + omQ))
-    R, A = Rp + Ap @ rho, Ap @ Arel
-    if n_c:   # the child's frame from the joint frame J through the child's root point
-        rc, Uc, Thc, u2c = _point_split(ptc, n_c, second_c)
-        rho_c = rc + Uc @ ec + u2c(ec)
-        Dc = _rodrigues_vec(Thc @ ec)
-        omDc = _vee(Dc.T @ ca.reshape(ca.jacobian(ca.vec(Dc), ec) @ edc, 3, 3))
-        om_c = Dc @ (w[3:] - omDc)
-        v_c = Dc @ w[:3] - ca.cross(om_c, rho_c) - ca.jacobian(rho_c, ec) @ edc
-        w = ca.vertcat(v_c, om_c)
-        A = A @ Dc.T
-        R = R - A @ rho_c
-    X = ca.jacobian(w, wp)
-    g = X @ gp + ca.jacobian(w, ql) @ qld
-    L = ca.jacobian(w, ca.vertcat(edp, sd, edc))
-    return ca.Function(f"kin_{key}", [Rp, Ap, wp, gp, ep, edp, s, sd, pt, ec, edc, ptc], [R, A, w, g, X, L],
-                       ["R_p", "A_p", "w_p", "g_p", "eta_p", "etadot_p", "s", "sdot", "point", "eta_c", "etadot_c",
-                        "point_c"], ["R", "A", "w", "g", "X", "L"])
+    def _prescribed(self):
+        """The prescribed joint coordinates s(t), their rates and accelerations (SX of t and p)."""
+        ts, ps = ca.SX.sym("t"), ca.SX.sym("p", len(self.layout))
+        pv = {k: ps[self.layout.parameter(k)] for k in self.scene.parameters}
+        pv["t"] = ts
+        sv = ca.vertcat(*[ex.to_casadi(sb.joint.value, pv) for sb in self.co.presc]) if self.ns else ca.SX(0, 1)
+        svd = ca.jacobian(sv, ts)
+        fn = ca.Function("presc", [ts, ps], [ca.densify(sv), ca.densify(svd), ca.densify(ca.jacobian(svd, ts))])
+        self.s_all, self.sd_all, self.sdd_all = fn(self.t, self.p)
 
+    # -- bodies ---------------------------------------------------------------------------------
+    def _root_state(self, sb, d):
+        """(R, A, w, g, J6, None) of a body on a root joint: free (3-D or planar) or a prescribed motion."""
+        j = sb.joint
+        if j.type == "motion":
+            ts, ps = ca.SX.sym("t"), ca.SX.sym("p", len(self.layout))
+            pv = {k: ps[self.layout.parameter(k)] for k in self.scene.parameters}
+            R, A, w, g = motion_function(j.value, self.planar, pv, ts, ps)(self.t, self.p)
+            return R, A, w, g, ca.MX(6, self.ncol), None
+        qs, us = self.q[d["q"]], self.u[d["u"]]
+        if self.planar:
+            th = ca.SX.sym("theta")
+            A = ca.Function("rot_z", [th], [rodrigues(ca.DM([0, 0, 1]), th)])(qs[2])
+            S = ca.DM(6, self.ncol)
+            for row, col in zip((0, 1, 5), d["u"]):
+                S[row, col] = 1.0
+            return ca.vertcat(qs[:2], 0), A, ca.vertcat(us[:2], 0, 0, 0, us[2]), ca.MX.zeros(6), ca.MX(S), None
+        return qs[:3], quat_matrix(qs[3:]), us, ca.MX.zeros(6), select(d["u"], self.ncol), None
 
-def _body_locals(bm) -> list:
-    """The names of a body's own parameter entries (invariants, damping), without its prefix."""
-    n = bm.equations.structure.n_modes
-    names = [nm for nm, _ in bm.equations.params]
-    if bm.spec.damped:
-        names += damping_names(n)
-    return names
+    def _joint_state(self, sb, d, eta, etad):
+        """(R, A, w, g, J6, (X, L_p, g_local)) of a body on a joint to its parent, by the joint's kinematic
+        step (X = dw/dw_p, L_p = dw/detadot_p, g_local the velocity-dependent acceleration of the step)."""
+        j = sb.joint
+        Rp, Ap, wp, gp, ep, edp, J6p, Jep = self.state[j.parent]
+        parent = None if j.parent == "ground" else self.by_name(j.parent)
+        n_p, sec = (0, 0) if parent is None else (parent.n, parent.order)
+        rooted = sb.spec.frame != "attached"          # the joint holds the child's root point, not its origin
+        n_c, sec_c = (sb.n, sb.order) if rooted else (0, 0)
+        key = (j.type, n_p, j.axis, j.quaternion, sec, n_c, sec_c)
+        if key not in self.kin_cache:
+            self.kin_cache[key] = kin_step(len(self.kin_cache), j, n_p, sec, n_c, sec_c, self.planar)
+        if "s" in d:
+            s, sd, scols = self.s_all[d["s"]], self.sd_all[d["s"]], [self.nu + c for c in d["s"]]
+        elif "q" in d:
+            s, sd, scols = self.q[d["q"]], self.u[d["u"]], d["u"]
+        else:   # fixed
+            s, sd, scols = ca.MX(0, 1), ca.MX(0, 1), []
+        ptv = ca.MX(ca.DM(j.at)) if parent is None else self.point_vec(parent, j.at)
+        from .system import ROOT_POINT
+        child = (eta, etad, self.point_vec(sb, ROOT_POINT)) if rooted else (ca.MX(0, 1),) * 3
+        R, A, w, g, X, L, gl = self.kin_cache[key](Rp, Ap, wp, gp, ep, edp, s, sd, ptv, *child)
+        # columns of (etadot_p, sdot, etadot_c): the parent's modal speeds, the joint speeds, and (rooted
+        # children) the child's own modal speeds
+        Jl = ca.vertcat(Jep, select(scols, self.ncol), select(d["eta_u"], self.ncol) if rooted else ca.MX(0, self.ncol))
+        return R, A, w, g, X @ J6p + L @ Jl, (X, L[:, :n_p], gl)
 
+    def _body_fn(self, sb):
+        loaded = sb.name if any(ld.body == sb.name for ld in self.scene.loads) else ""
+        key = (id(sb.equations), sb.spec.damped, loaded, sb.order, sb.name if sb.name in self.probe else "")
+        if key not in self.body_cache:
+            self.body_cache[key] = body_function(len(self.body_cache), sb, self.scene, self.layout,
+                                                 self.probe.get(sb.name))
+        return self.body_cache[key]
 
-def _body_function(key, bm, scene, p_names):
-    """SX function of one body's equations in its frame, from its pose, velocities and modal state:
-    (t, w, eta, etadot, R, A, pb, p) -> (M_b, f_b, T, U, energy, linear and angular momentum (inertial)).
-
-    ``pb`` holds the body's own entries (``_body_locals``), so bodies of one structure share the
-    function; ``p`` (the whole vector) serves scene parameters, gravity and load points."""
-    b, eqs = bm.spec, bm.equations
-    n = eqs.structure.n_modes
-    planar = scene.planar
-    pre = f"{b.name}."
-    local = _body_locals(bm)
-    t, p, pb = ca.SX.sym("t"), ca.SX.sym("p", len(p_names)), ca.SX.sym("pb", len(local))
-    P = {nm: p[i] for i, nm in enumerate(p_names)}
-    P.update({pre + nm: pb[i] for i, nm in enumerate(local)})
-    pvals = {k: P[f"param.{k}"] for k in scene.parameters}
-    pvals["t"] = t
-    g = ca.vertcat(P["g_x"], P["g_y"], P["g_z"]) if any(scene.gravity) else ca.SX.zeros(3)
-    w, e, ed = ca.SX.sym("w", 6), ca.SX.sym("eta", n), ca.SX.sym("etadot", n)
-    R, A = ca.SX.sym("R", 3), ca.SX.sym("A", 3, 3)
-    env = {s_: P[pre + nm] for nm, s_ in eqs.params}
-    bind_state(env, eqs, w, e, ed)
-    from .lower import Lowering   # sympy: imported only when a model is built
-    low = Lowering(env)
-    body_loads(low, eqs, A, g if any(scene.gravity) else None, [ld for ld in scene.loads if ld.body == b.name],
-               lambda pt: point_params(P, pre, pt, n), e, pvals, planar)
-    Mb, fb = low(eqs.mass_matrix), low(eqs.forcing)
-    if b.damped:
-        nr = Mb.shape[0] - n
-        fb[nr:] = fb[nr:] - damping_matrix(P, pre, n) @ ed
-    Tb, Ub = low(eqs.kinetic_energy), low(eqs.strain_energy)
-    energy = Tb + Ub - low(eqs.invariants.m) * ca.dot(g, R) - ca.dot(g, A @ low(eqs.first_moment))
-    Pb, Hb = A @ low(eqs.linear_momentum), A @ low(eqs.angular_momentum)
-    # Tisserand frames: h = Gamma(eta) etadot on the constraint axes, dh/dt = Bh etaddot + bias (0 rows otherwise)
-    h, Bh, hb = low(eqs.constraint), low(eqs.constraint_jacobian), low(eqs.constraint_bias)
-    return ca.Function(f"body_{key}", [t, w, e, ed, R, A, pb, p],
-                       [Mb, fb, Tb, Ub, energy, Pb, Hb + ca.cross(R, Pb), h, Bh, hb],
-                       ["t", "w", "eta", "etadot", "R", "A", "pb", "p"],
-                       ["M", "f", "T", "U", "energy", "P", "H", "h", "Bh", "hbias"])
-
-
-def _loop_function(key, lp, n_a: int, n_b: int, planar: bool, second=(0, 0)):
-    """SX function of one loop joint: (R, A, w, g, eta, etadot, point) of each end -> (phi, phidot,
-    G_a = dphidot/d(w_a, etadot_a), G_b, bias = d(phidot)/dt at udot = 0)."""
-    ins, ends, rates, wvars, wrates = [], [], [], [], []
-    for tag, n, axis, sec in (("a", n_a, lp.axis_a, second[0]), ("b", n_b, lp.axis_b, second[1])):
-        R, A = ca.SX.sym(f"R_{tag}", 3), ca.SX.sym(f"A_{tag}", 3, 3)
-        w, g = ca.SX.sym(f"w_{tag}", 6), ca.SX.sym(f"g_{tag}", 6)
-        e, ed = ca.SX.sym(f"eta_{tag}", n), ca.SX.sym(f"etadot_{tag}", n)
-        pt = ca.SX.sym(f"point_{tag}", point_size(n, sec))
-        r, U, Th, u2 = _point_split(pt, n, sec)
-        D = _rodrigues_vec(Th @ e) if n else ca.SX.eye(3)
-        ends.append((R + A @ (r + U @ e + u2(e)), A @ D @ ca.DM(axis), A @ D))
-        ins += [R, A, w, g, e, ed, pt]
-        rates.append((ca.vertcat(R, ca.vec(A), e), ca.vertcat(A @ w[:3], ca.vec(A @ ca.skew(w[3:])), ed)))
-        wvars.append(ca.vertcat(w, ed))
-        wrates.append(ca.vertcat(g, ca.SX.zeros(n)))
-    (pa, za, _), (pb, _, Ab) = ends
-    gap = pa - pb
-    if planar:
-        phi = gap[:2]
-    elif lp.type == "spherical":
-        phi = gap
-    else:
-        kb = np.array(lp.axis_b)
-        e1 = np.cross(kb, [1.0, 0.0, 0.0] if abs(kb[0]) < 0.9 else [0.0, 1.0, 0.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(kb, e1)
-        phi = ca.vertcat(gap, ca.dot(za, Ab @ ca.DM(e1)), ca.dot(za, Ab @ ca.DM(e2)))
-    phid = sum((ca.jacobian(phi, c) @ cd for c, cd in rates), ca.SX.zeros(phi.numel()))
-    G = [ca.jacobian(phid, wv) for wv in wvars]
-    bias = sum((ca.jacobian(phid, c) @ cd for c, cd in rates), ca.SX.zeros(phi.numel()))
-    bias += G[0] @ wrates[0] + G[1] @ wrates[1]
-    names = [f"{nm}_{tag}" for tag in "ab" for nm in ("R", "A", "w", "g", "eta", "etadot", "point")]
-    return ca.Function(f"loop_{key}", ins, [phi, phid, G[0], G[1], bias], names, ["phi", "phidot", "G_a", "G_b", "bias"])
-
-
-def _select(cols, n_cols):
-    """A constant 0/1 matrix (as MX) with a one at (i, cols[i]): picks entries of a length-n_cols vector."""
-    S = ca.DM(len(cols), n_cols)
-    for i, c in enumerate(cols):
-        S[i, c] = 1.0
-    return ca.MX(S)
-
-
-def build_multibody(name: str, scene, bodies: list[BodyModel]) -> CasadiModel:
-    """CasADi functions of a scene of bodies joined by joints.
-
-    The system is composed in MX from small SX functions, one per joint (the kinematic step), per
-    body (its equations) and per loop joint: the recursive Jacobians J_b = X_b J_p + L_b S_b, the
-    sums M = sum J_b^T M_b J_b and f = sum J_b^T (f_b - M_b (gamma_b + J_s,b sddot)) are dense
-    matrix operations in the graph, so the code grows with the number of bodies, not with the
-    product of the chain's expressions. Small systems are then inlined to one SX expression
-    graph (fast to evaluate, with exact Jacobians); large ones stay composed (finite-difference
-    Jacobians).
-    """
-    planar = scene.planar
-    p_names = parameter_layout(scene, bodies)
-    pidx = {nm: i for i, nm in enumerate(p_names)}
-    x_q, x_u, presc, cidx = _coordinates(scene, bodies)
-    nq, nu, ns = len(x_q), len(x_u), len(presc)
-    ncol = nu + ns
-    t, x, p = ca.MX.sym("t"), ca.MX.sym("x", nq + nu), ca.MX.sym("p", len(p_names))
-    nl_loops = sum(_loop_rows(lp, planar) for lp in scene.loops)
-    tis_axes = {bm.spec.name: tuple(bm.equations.structure.constraint_axes) for bm in bodies}
-    nl = nl_loops + sum(len(a) for a in tis_axes.values())
-    tis_rows = []      # per Tisserand body: (h, dh/detadot on u, bias)
-    acc_all = ca.MX.sym("acc", nu + nl)      # (udot, lambda): outputs that need them get them from the solve
-    wdot = ca.MX.sym("wdot", nu)             # the DAE's udot: M udot is summed body by body, M never formed
-    Mw = ca.MX(nu, 1)
-    acc, lam = acc_all[:nu], acc_all[nu:]
-    q, u = x[:nq], x[nq:]
-
-    # prescribed joint coordinates s(t), their rates and accelerations
-    ts, ps = ca.SX.sym("t"), ca.SX.sym("p", len(p_names))
-    pv = {k: ps[pidx[f"param.{k}"]] for k in scene.parameters}
-    pv["t"] = ts
-    sv = ca.vertcat(*[ex.to_casadi(bm.spec.joint.value, pv) for bm in presc]) if ns else ca.SX(0, 1)
-    svd = ca.jacobian(sv, ts)
-    presc_fn = ca.Function("presc", [ts, ps], [ca.densify(sv), ca.densify(svd), ca.densify(ca.jacobian(svd, ts))])
-    s_all, sd_all, sdd_all = presc_fn(t, p)
-
-    def pslice(names):
-        return p[[pidx[nm] for nm in names]] if names else ca.MX(0, 1)
-
-    second = {bm.spec.name: _second(bm) for bm in bodies}
-
-    def point_vec(body, pt, n):
-        return pslice(point_param_names(f"{body}.", pt, n, second[body]))
-
-    nmodes = {bm.spec.name: bm.equations.structure.n_modes for bm in bodies}
-    state = {"ground": (ca.MX.zeros(3), ca.MX.eye(3), ca.MX.zeros(6), ca.MX.zeros(6), ca.MX(0, 1), ca.MX(0, 1),
-                        ca.MX(6, ncol), ca.MX(0, ncol))}
-    kin_cache, body_cache = {}, {}
-    M, f = ca.MX(nu, nu), ca.MX(nu, 1)
-    reac = ca.MX(ns, 1)
-    energy, Tsum, Usum, PN, HN = 0, 0, 0, ca.MX.zeros(3), ca.MX.zeros(3)
-    kept = [0, 1, 5] if planar else [0, 1, 2, 3, 4, 5]
-    for bm in bodies:
-        b, j = bm.spec, bm.spec.joint
-        d = cidx[b.name]
-        n = nmodes[b.name]
-        eta, etad = (q[d["eta_q"]], u[d["eta_u"]]) if n else (ca.MX(0, 1), ca.MX(0, 1))
-        if j.type == "free":
-            R, quat = q[d["q"][:3]], q[d["q"][3:]]
-            A = _quat_matrix(quat)
-            w = u[d["u"]]
-            g = ca.MX.zeros(6)
-            J6 = _select(d["u"], ncol)
+    def _add_body(self, sb):
+        d = self.co.idx[sb.name]
+        eta, etad = (self.q[d["eta_q"]], self.u[d["eta_u"]]) if sb.n else (ca.MX(0, 1), ca.MX(0, 1))
+        if sb.joint.parent == "ground" and sb.joint.type in ("free", "motion"):
+            R, A, w, g, J6, step = self._root_state(sb, d)
         else:
-            Rp, Ap, wp, gp, ep, edp, J6p, Jep = state[j.parent]
-            n_p = 0 if j.parent == "ground" else nmodes[j.parent]
-            sec = j.parent != "ground" and second[j.parent]
-            rooted = b.frame != "attached"          # the joint holds the child's root point, not its frame origin
-            n_c, sec_c = (n, second[b.name]) if rooted else (0, 0)
-            key = (j.type, n_p, j.axis, j.quaternion, sec, n_c, sec_c)
-            if key not in kin_cache:
-                kin_cache[key] = _kin_step(len(kin_cache), j, n_p, sec, n_c, sec_c)
-            if "s" in d:
-                s, sd, scols = s_all[d["s"]], sd_all[d["s"]], [nu + c for c in d["s"]]
-            elif "q" in d:
-                s, sd, scols = q[d["q"]], u[d["u"]], d["u"]
-            else:
-                s, sd, scols = ca.MX(0, 1), ca.MX(0, 1), []
-            ptv = ca.MX(ca.DM(j.at)) if j.parent == "ground" else point_vec(j.parent, j.at, n_p)
-            child = (eta, etad, point_vec(b.name, ROOT_POINT, n)) if rooted else (ca.MX(0, 1), ca.MX(0, 1), ca.MX(0, 1))
-            R, A, w, g, X, L = kin_cache[key](Rp, Ap, wp, gp, ep, edp, s, sd, ptv, *child)
-            # columns of (etadot_p, sdot, etadot_c): the parent's modal speeds, the joint speeds, and (rooted
-            # children) the child's own modal speeds
-            Jl = ca.vertcat(Jep, _select(scols, ncol), _select(d["eta_u"], ncol) if rooted else ca.MX(0, ncol))
-            J6 = X @ J6p + L @ Jl
-        Je = _select(d["eta_u"], ncol)
-        state[b.name] = (R, A, w, g, eta, etad, J6, Je)
-        bkey = (id(bm.equations), b.damped, b.name if any(ld.body == b.name for ld in scene.loads) else "")
-        if bkey not in body_cache:
-            body_cache[bkey] = _body_function(len(body_cache), bm, scene, p_names)
-        pb = pslice([f"{b.name}.{nm}" for nm in _body_locals(bm)])
-        Mb, fb, Tb, Ub, Eb, Pb, Hb, hT, BhT, hbT = body_cache[bkey](t, w, eta, etad, R, A, pb, p)
-        if tis_axes[b.name]:
+            R, A, w, g, J6, step = self._joint_state(sb, d, eta, etad)
+        Je = select(d["eta_u"], self.ncol)
+        self.state[sb.name] = (R, A, w, g, eta, etad, J6, Je)
+        Jb = ca.vertcat(J6[self.kept, :], Je)
+        gb = ca.vertcat(g[self.kept], ca.MX.zeros(sb.n))
+        Ju, Js = Jb[:, :self.nu], Jb[:, self.nu:]
+        gs = gb + (Js @ self.sdd_all if self.ns else 0)
+        args = [self.t, w, eta, etad, R, A, self.pslice(self.layout.body_block(sb.name)), self.p]
+        if sb.name in self.probe:
+            args.append(Ju @ self.acc + gs)
+        outs = self._body_fn(sb)(*args)
+        Mb, fb, Tb, Ub, Eb, Pb, Hb, hT, BhT, hbT = outs[:10]
+        if sb.name in self.probe:
+            self.terms.append(outs[10])
+        if self.tis_axes[sb.name]:
             BT = BhT @ Je
-            tis_rows.append((hT, BT[:, :nu], hbT + (BT[:, nu:] @ sdd_all if ns else 0)))
-        Jb = ca.vertcat(J6[kept, :], Je)
-        gb = ca.vertcat(g[kept], ca.MX.zeros(n))
-        Ju, Js = Jb[:, :nu], Jb[:, nu:]
-        rhs_b = fb - Mb @ (gb + (Js @ sdd_all if ns else 0))
-        M += Ju.T @ Mb @ Ju
-        Mw += Ju.T @ (Mb @ (Ju @ wdot))
-        f += Ju.T @ rhs_b
-        if ns:
-            reac += Js.T @ (Mb @ (Ju @ acc) - rhs_b)
-        energy, Tsum, Usum = energy + Eb, Tsum + Tb, Usum + Ub
-        PN, HN = PN + Pb, HN + Hb
+            self.tis_rows.append((hT, BT[:, :self.nu], hbT + (BT[:, self.nu:] @ self.sdd_all if self.ns else 0)))
+            self.h[sb.name] = hT
+        rhs_b = fb - Mb @ gs
+        self.M += Ju.T @ Mb @ Ju
+        self.Mw += Ju.T @ (Mb @ (Ju @ self.wdot))
+        self.f += Ju.T @ rhs_b
+        if self.ns:
+            self.reac += Js.T @ (Mb @ (Ju @ self.acc) - rhs_b)
+        if sb.joint.type == "motion":
+            self.root_reac[sb.name] = (Mb @ (Ju @ self.acc) - rhs_b)[:len(self.kept)]
+        self.links.append(self._link(sb, d, Mb, fb, Jb, g, step))
+        self.energy, self.Tsum, self.Usum = self.energy + Eb, self.Tsum + Tb, self.Usum + Ub
+        self.PN, self.HN = self.PN + Pb, self.HN + Hb
 
-    # joint drives: generalized forces on the joint coordinates
-    env = {**{kk: p[pidx[f"param.{kk}"]] for kk in scene.parameters}, "t": t}
-    for bm in bodies:
-        j = bm.spec.joint
-        if j.drive == "force":
-            if j.type == "spherical":   # torque on the child, reacted by the parent: its power is tau . omega_rel
-                for k, e in zip(cidx[bm.spec.name]["u"], j.value):
-                    f[k] += ex.to_casadi(e, env)
-            else:
-                k = cidx[bm.spec.name]["u"][0]
-                f[k] += ex.to_casadi(j.value, env)
+    def _link(self, sb, d, Mb, fb, Jb, g, step):
+        """The body's pieces of the O(N) recursion (:mod:`symflex.recursive`), as MX."""
+        k, n = len(self.kept), sb.n
+        own = d.get("u", []) + d["eta_u"]
+        H = Jb[:, own] if own else ca.MX(k + n, 0)
+        parent = None if sb.joint.parent == "ground" else [b.name for b in self.bodies].index(sb.joint.parent)
+        if step is None:     # a root: free (no bias) or a prescribed motion (its frame's acceleration)
+            c = ca.vertcat(g[self.kept], ca.MX.zeros(n)) if sb.joint.type == "motion" else ca.MX.zeros(k + n)
+            return parent, own, Mb, fb, H, None, c
+        X, Lp, gl = step
+        c_r = gl[self.kept]
+        if "s" in d:   # the prescribed joint's own acceleration
+            c_r = c_r + Jb[:k, [self.nu + c for c in d["s"]]] @ self.sdd_all[d["s"]]
+        c = ca.vertcat(c_r, ca.MX.zeros(n))
+        if parent is None:
+            return parent, own, Mb, fb, H, None, c
+        n_p = self.bodies[parent].n
+        Phi = ca.vertcat(ca.horzcat(X[self.kept, self.kept], Lp[self.kept, :]), ca.MX(n, k + n_p))
+        return parent, own, Mb, fb, H, Phi, c
 
-    # loop-closure joints: B udot + bias + 2 a phidot + a^2 phi = 0 with B = dphidot/du
-    if nl_loops:
+    def _drives(self):
+        """Joint drives: generalized forces on the joint coordinates."""
+        env = dict(self.pvals, t=self.t)
+        for sb in self.bodies:
+            j = sb.joint
+            if j.drive != "force":
+                continue
+            cols = self.co.idx[sb.name]["u"]
+            vals = j.value if j.type == "spherical" else [j.value]   # spherical: tau . omega_rel is its power
+            for k, e in zip(cols, vals):
+                self.Q[k] += ex.to_casadi(e, env)
+        self.f += self.Q
+
+    # -- constraints ----------------------------------------------------------------------------
+    def _loops(self):
+        """Loop-closure rows: B udot + bias + 2 a phidot + a^2 phi = 0 with B = dphidot/du."""
         rows = []          # per loop joint: (phi, phidot, dphidot/d(u, sdot), bias)
-        for i, lp in enumerate(scene.loops):
+        for i, lp in enumerate(self.scene.loops):
             ends = []
             for body, point in ((lp.body_a, lp.point_a), (lp.body_b, lp.point_b)):
                 if body == "ground":
-                    st = state["ground"]
-                    ends.append((st[:6] + (ca.MX(ca.DM(point)),), 0, ca.MX(6, ncol)))
+                    ends.append((self.state["ground"][:6] + (ca.MX(ca.DM(point)),), 0, 0, ca.MX(6, self.ncol)))
                 else:
-                    R, A, w, g, eta, etad, J6, Je = state[body]
-                    nb = nmodes[body]
-                    ends.append(((R, A, w, g, eta, etad, point_vec(body, point, nb)), nb, ca.vertcat(J6, Je)))
-            fn = _loop_function(i, lp, ends[0][1], ends[1][1], planar,
-                                tuple(b != "ground" and second[b] for b in (lp.body_a, lp.body_b)))
+                    sb = self.by_name(body)
+                    R, A, w, g, eta, etad, J6, Je = self.state[body]
+                    ends.append(((R, A, w, g, eta, etad, self.point_vec(sb, point)), sb.n, sb.order,
+                                 ca.vertcat(J6, Je)))
+            fn = loop_function(i, lp, ends[0][1], ends[1][1], self.planar, (ends[0][2], ends[1][2]))
             ph, phd, Ga, Gb, bi = fn(*ends[0][0], *ends[1][0])
-            rows.append((ph, phd, Ga @ ends[0][2] + Gb @ ends[1][2], bi))
+            rows.append((ph, phd, Ga @ ends[0][3] + Gb @ ends[1][3], bi))
         phi, phid, Bfull, bias = (ca.vertcat(*c) for c in zip(*rows))
-        B, Bs = Bfull[:, :nu], Bfull[:, nu:]
-        if ns:
-            bias += Bs @ sdd_all
-        alpha = p[pidx["loop_stabilization"]]
-        stab = 2 * alpha * phid + alpha * alpha * phi
-        if ns:
-            reac += Bs.T @ lam[:nl_loops]
-    else:
-        phi = phid = bias = stab = ca.MX(0, 1)
-        B = ca.MX(0, nu)
-    # Tisserand frames (velocity-level conditions, stabilised like the one-body models): after the loops' rows
-    B_loops = B
-    if tis_rows:
-        h_t, B_t, b_t = (ca.vertcat(*c) for c in zip(*tis_rows))
-        B, bias, stab = ca.vertcat(B, B_t), ca.vertcat(bias, b_t), ca.vertcat(stab, BAUMGARTE * h_t)
-    else:
-        h_t, B_t = ca.MX(0, 1), ca.MX(0, nu)
+        B, Bs = Bfull[:, :self.nu], Bfull[:, self.nu:]
+        if self.ns:
+            bias += Bs @ self.sdd_all
+            self.reac += Bs.T @ self.lam[:self.nl_loops]
+        alpha = self.p[self.layout.loop_stabilization()]
+        return phi, phid, B, bias, 2 * alpha * phid + alpha * alpha * phi
 
-    # qdot from u
-    qdot = ca.MX.zeros(nq)
-    for bm in bodies:
-        j, d = bm.spec.joint, cidx[bm.spec.name]
-        if j.type == "free":
-            R, A = state[bm.spec.name][:2]
-            qdot[d["q"][:3]] = A @ u[d["u"][:3]]
-            qdot[d["q"][3:]] = _quat_rate(q[d["q"][3:]], u[d["u"][3:]])
-        elif j.type == "spherical":
-            qdot[d["q"]] = _quat_rate(q[d["q"]], u[d["u"]])
-        elif "q" in d:
-            qdot[d["q"]] = u[d["u"]]
-        if d["eta_q"]:
-            qdot[d["eta_q"]] = u[d["eta_u"]]
-
-    # outputs
-    ys, y_names = [], []
-    totals = {"energy": energy, "kinetic_energy": Tsum, "strain_energy": Usum}
-    sig_names = [bm.spec.name for bm in presc]
-    for o in scene.outputs:
-        R, A, w, g, eta, etad, J6, Je = state[o.body]
-        n = nmodes[o.body]
-        split = (lambda pt, body=o.body, n=n: _point_split(point_vec(body, pt, n), n, second[body]))
-        y = common_output(o, totals, PN, HN, (R, A, w[3:], eta, n), lambda pt: split(pt)[:3],
-                          (lambda pt, eta=eta: split(pt)[3](eta)) if second[o.body] else None)
-        if y is not None:
-            pass
-        elif o.kind == "joint_coordinate":
-            d = cidx[o.body]
-            y = s_all[d["s"][0]] if "s" in d else q[d["q"][0]]
-        elif o.kind == "joint_rate":
-            d = cidx[o.body]
-            y = sd_all[d["s"][0]] if "s" in d else u[d["u"][0]]
-        elif o.kind == "joint_reaction":
-            y = reac[sig_names.index(o.body)]
-        elif o.kind == "constraint_drift":
-            y = ca.norm_2(phi)
+    def _constraints(self):
+        """(B, bias, stab) of all constraint rows: the loops', then the Tisserand frames' (velocity-level
+        conditions, stabilised like Baumgarte's), and the pieces outputs and projections need."""
+        if self.scene.loops:
+            self.phi, self.phid, B, bias, stab = self._loops()
         else:
-            raise ValueError(f"outputs.{o.name}.kind: {o.kind} is not available for jointed bodies")
-        ys.append(y)
-        y_names.append(o.name)
-    yv = ca.vertcat(*ys) if ys else ca.MX(0, 1)
+            self.phi = self.phid = bias = stab = ca.MX(0, 1)
+            B = ca.MX(0, self.nu)
+        self.B_loops = B
+        if self.tis_rows:
+            self.h_t, self.B_t, b_t = (ca.vertcat(*c) for c in zip(*self.tis_rows))
+            B, bias, stab = ca.vertcat(B, self.B_t), ca.vertcat(bias, b_t), ca.vertcat(stab, BAUMGARTE * self.h_t)
+        else:
+            self.h_t, self.B_t = ca.MX(0, 1), ca.MX(0, self.nu)
+        return B, bias, stab
 
-    # small systems: inline everything into SX (exact Jacobians, fastest evaluation)
-    flops = sum((len(kept) + nmodes[bm.spec.name]) * nu * nu for bm in bodies)
-    parts = [M, f, qdot, B, bias, stab, phi, phid, yv, B_loops, h_t, B_t]
-    if scene.assembly == "inline" or scene.assembly == "auto" and flops <= EXPAND_LIMIT:
-        core = ca.Function("core", [t, x, p, acc_all], parts)
-        t, x, p = ca.SX.sym("t"), ca.SX.sym("x", nq + nu), ca.SX.sym("p", len(p_names))
-        acc_all = ca.SX.sym("acc", nu + nl)
-        M, f, qdot, B, bias, stab, phi, phid, yv, B_loops, h_t, B_t = core(t, x, p, acc_all)
-        wdot = Mw = None
-    x_names = x_q + x_u
-    lam_names = [f"{lp.name}.lambda_{i + 1}" for lp in scene.loops for i in range(_loop_rows(lp, planar))]
-    lam_names += [f"{b}.lambda_{'xyz'[a]}" for b, axes in tis_axes.items() for a in axes]
-    jac = scene.jacobian if isinstance(M, ca.SX) else "finite_difference"
-    fns, z_names, mx = equation_functions(name, t, x, p, qdot, M, f, B, bias, ca.vertcat(phi, h_t), None, x_names,
-                                          lam_names, jac, stab=stab, Mw=(wdot, Mw) if Mw is not None else None)
-    if nl_loops:
-        fns["loops"] = ca.Function(f"{name}_loops", [t, x, p], [phi, phid, B_loops], ["t", "x", "p"],
-                                   ["phi", "phidot", "B"])
-    if h_t.numel():
-        # consistent initial rates: h is linear in the modal rates; the rotation modes (the last modes of each
-        # Tisserand body, frames.add_rotation_modes) take what makes it zero
-        rot = [cidx[b]["eta_u"][len(cidx[b]["eta_u"]) - len(axes):] for b, axes in tis_axes.items() if axes]
-        rot = [c for cols in rot for c in cols]
+    def _qdot(self):
+        qdot = ca.MX.zeros(self.nq)
+        for sb in self.bodies:
+            j, d = sb.joint, self.co.idx[sb.name]
+            if j.type == "free" and self.planar:
+                A = self.state[sb.name][1]
+                us = self.u[d["u"]]
+                qdot[d["q"]] = ca.vertcat((A @ ca.vertcat(us[:2], 0))[:2], us[2])
+            elif j.type == "free":
+                A = self.state[sb.name][1]
+                qdot[d["q"][:3]] = A @ self.u[d["u"][:3]]
+                qdot[d["q"][3:]] = quat_rate(self.q[d["q"][3:]], self.u[d["u"][3:]])
+            elif j.type == "spherical":
+                qdot[d["q"]] = quat_rate(self.q[d["q"]], self.u[d["u"]])
+            elif "q" in d:
+                qdot[d["q"]] = self.u[d["u"]]
+            if d["eta_q"]:
+                qdot[d["eta_q"]] = self.u[d["eta_u"]]
+        return qdot
+
+    # -- the functions --------------------------------------------------------------------------
+    def _inline(self) -> bool:
+        flops = sum((len(self.kept) + sb.n) * self.nu * self.nu for sb in self.bodies)
+        mode = self.scene.assembly
+        return mode == "inline" or mode == "auto" and (len(self.bodies) == 1 or flops <= EXPAND_LIMIT)
+
+    def build(self) -> CasadiModel:
+        self._prescribed()
+        for sb in self.bodies:
+            self._add_body(sb)
+        self._drives()
+        B, bias, stab = self._constraints()
+        qdot = self._qdot()
+        ys, y_names = output_expressions(self)
+        yv = ca.vertcat(*ys) if ys else ca.MX(0, 1)
+        terms = ca.vertcat(*self.terms) if self.terms else ca.MX(0, 1)
+        t, x, p, acc_all, wdot, Mw = self.t, self.x, self.p, self.acc_all, self.wdot, self.Mw
+        qdot0, B0, bias0, stab0 = qdot, B, bias, stab
+        M, f = self.M, self.f
+        phi, phid, B_loops, h_t, B_t = self.phi, self.phid, self.B_loops, self.h_t, self.B_t
+        if self._inline():   # one SX expression graph: exact Jacobians, fastest evaluation
+            parts = [M, f, qdot, B, bias, stab, phi, phid, yv, B_loops, h_t, B_t, terms]
+            core = ca.Function("core", [t, x, p, acc_all], parts)
+            t, x, p = ca.SX.sym("t"), ca.SX.sym("x", self.nq + self.nu), ca.SX.sym("p", len(self.layout))
+            acc_all = ca.SX.sym("acc", self.nu + self.nl)
+            M, f, qdot, B, bias, stab, phi, phid, yv, B_loops, h_t, B_t, terms = core(t, x, p, acc_all)
+            wdot = Mw = None
+        recursive = self.explicit == "recursive" or self.explicit == "auto" and not isinstance(M, ca.SX)
+        explicit, dae = self._recursive(qdot0, B0, bias0, stab0) if recursive else (None, None)
+        x_names = self.co.x_q + self.co.x_u
+        jac = self.scene.jacobian if isinstance(M, ca.SX) else "finite_difference"
+        fns, z_names, mx = equation_functions(self.name, t, x, p, qdot, M, f, B, bias, ca.vertcat(phi, h_t), None,
+                                              x_names, self._lambda_names(), jac, stab=stab,
+                                              Mw=(wdot, Mw) if Mw is not None else None, explicit=explicit)
+        if dae is not None and not isinstance(M, ca.SX):   # the DAE residual by the O(N) passes, flat SX
+            fns["dae"] = dae
+            if symbolic_jacobian(self.scene.jacobian, dae):
+                fns["jac_dae"] = state_jacobian(dae)
+        if self.scene.loops:
+            fns["loops"] = ca.Function(f"{self.name}_loops", [t, x, p], [phi, phid, B_loops], ["t", "x", "p"],
+                                       ["phi", "phidot", "B"])
+        if h_t.numel():
+            fns["tisserand_project"] = self._tisserand_project(t, x, p, h_t, B_t)
+        fns["outputs"] = output_function(self.name, t, x, p, acc_all, [yv] if ys else [], mx)
+        if self.probe:
+            fns["terms"] = ca.Function("terms", [t, x, p, acc_all[:self.nu]], [terms])
+        n_modes = sum(sb.n for sb in self.bodies)
+        layout = Layout(self._kind(), tuple(x_names), tuple(z_names), self.layout.names, tuple(y_names),
+                        self.nq, self.nu, n_modes, self.nl, self.layout)
+        return CasadiModel(self.name, layout, fns)
+
+    def _recursive(self, qdot, B, bias, stab):
+        """The explicit form by the O(N) recursion, as one flat SX function (t, x, p) -> (z, qdot), and the
+        DAE residual by the recursive Newton-Euler passes, (t, x, z, p, u) -> (ode, alg, quad, zero)."""
+        from .recursive import Link, residual, solve
+        parts = [qdot, B, bias, stab]
+        for parent, own, Mb, fb, H, Phi, c in self.links:
+            tau = ca.vertcat(*[self.Q[col] for col in own]) if own else ca.MX(0, 1)
+            parts += [Mb, fb, H, Phi if Phi is not None else ca.MX(0, 0), c, tau]
+        core = ca.Function("links", [self.t, self.x, self.p], parts)
+        t, x, p = ca.SX.sym("t"), ca.SX.sym("x", self.nq + self.nu), ca.SX.sym("p", len(self.layout))
+        out = core(t, x, p)
+        links = [Link(lk[0], lk[1], *out[4 + 6 * i:4 + 6 * i + 5], out[4 + 6 * i + 5])
+                 for i, lk in enumerate(self.links)]
+        for lk in links:
+            if lk.parent is None:
+                lk.Phi = None
+        qdot, B, bias, stab = out[:4]
+        udot, lam = solve(links, self.nu, B, bias, stab)
+        explicit = ca.Function(f"{self.name}_recursive", [t, x, p], [ca.vertcat(udot, lam), qdot], ["t", "x", "p"],
+                               ["z", "qdot"])
+        wd, lm = ca.SX.sym("wdot", self.nu), ca.SX.sym("lambda", B.shape[0])
+        alg = ca.vertcat(residual(links, self.nu, wd) + B.T @ lm, B @ wd + bias + stab)
+        e = ca.SX(0, 1)
+        dae = ca.Function(f"{self.name}_dae", [t, x, ca.vertcat(wd, lm), p, ca.SX.sym("u", 0)],
+                          [ca.vertcat(qdot, wd), alg, e, e], ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
+        return explicit, dae
+
+    def _kind(self) -> str:
+        if self.scene.jointed:
+            return "multibody"
+        return "prescribed" if self.bodies[0].joint.type == "motion" else "planar" if self.planar else "free3d"
+
+    def _lambda_names(self):
+        names = [f"{lp.name}.lambda_{i + 1}" for lp in self.scene.loops for i in range(loop_rows(lp, self.planar))]
+        return names + [f"{sb.prefix}lambda_{'xyz'[a]}" for sb in self.bodies for a in self.tis_axes[sb.name]]
+
+    def _tisserand_project(self, t, x, p, h_t, B_t):
+        """Consistent initial rates: h is linear in the modal rates; the rotation modes (the last modes
+        of each Tisserand body, frames.add_rotation_modes) take what makes it zero."""
+        rot = []
+        for sb in self.bodies:
+            axes, cols = self.tis_axes[sb.name], self.co.idx[sb.name]["eta_u"]
+            if axes:
+                rot += cols[len(cols) - len(axes):]
         delta = -ca.solve(B_t[:, rot], h_t)
-        xn = x + ca.vertcat(type(x)(nq, 1), _scatter(rot, nu, delta))
-        fns["tisserand_project"] = ca.Function(f"{name}_tisserand_project", [t, x, p], [xn], ["t", "x", "p"], ["x_projected"])
-    fns["outputs"] = output_function(name, t, x, p, acc_all, [yv] if ys else [], mx)
-    layout = Layout("multibody", tuple(x_names), tuple(z_names), tuple(p_names), tuple(y_names), nq, nu, 0, nl)
-    return CasadiModel(name, layout, fns)
-
-
-def _scatter(cols, n: int, v):
-    """The length-n vector with v at the positions ``cols`` (zeros elsewhere)."""
-    out = type(v).zeros(n, 1)
-    for k, c in enumerate(cols):
-        out[c] = v[k]
-    return out
-
-
-def _loop_rows(lp, planar: bool) -> int:
-    """Constraint equations of a loop joint: point coincidence (2 in the plane, 3 in space), and for a
-    revolute joint in space 2 more for the axis alignment."""
-    if planar:
-        return 2
-    return 5 if lp.type == "revolute" else 3
-
-
-def _rodrigues_vec(th):
-    """Rotation matrix of the rotation vector ``th`` (exact; smooth at 0 via a series guard)."""
-    a2 = ca.dot(th, th)
-    K = ca.skew(th)
-    # sin(a)/a and (1-cos a)/a^2 with their Taylor series near 0
-    s1 = ca.if_else(a2 < 1e-8, 1 - a2 / 6, ca.sin(ca.sqrt(a2)) / ca.sqrt(a2 + 1e-300))
-    s2 = ca.if_else(a2 < 1e-8, 0.5 - a2 / 24, (1 - ca.cos(ca.sqrt(a2))) / (a2 + 1e-300))
-    return ca.SX.eye(3) + s1 * K + s2 * (K @ K)
-
-
-def initial_state_multibody(layout: Layout, scene) -> np.ndarray:
-    x = np.zeros(len(layout.x))
-    idx = {nm: i for i, nm in enumerate(layout.x)}
-    for b in scene.bodies:
-        j = b.joint
-        if j.type == "free":
-            ini = scene.initial
-            for a, v in zip("xyz", ini.position):
-                x[idx[f"{b.name}.R_{a}"]] = v
-            for a, v in zip("wxyz", ini.quaternion):
-                x[idx[f"{b.name}.quat_{a}"]] = v
-            qw, qx, qy, qz = ini.quaternion
-            A = np.array(ca.DM(_quat_matrix(ca.DM(ini.quaternion))))
-            for a, v in zip("xyz", A.T @ np.array(ini.velocity)):
-                x[idx[f"{b.name}.v_{a}"]] = v
-            for a, v in zip("xyz", ini.angular_velocity):
-                x[idx[f"{b.name}.omega_{a}"]] = v
-        elif j.type == "spherical":
-            x[idx[f"{b.name}.quat_rel_w"]] = 1.0
-            for a, v in zip("xyz", j.omega0):
-                x[idx[f"{b.name}.omega_rel_{a}"]] = v
-        elif f"{b.name}.q" in idx:
-            x[idx[f"{b.name}.q"]] = j.q0
-            x[idx[f"{b.name}.u"]] = j.u0
-        for key, vals in (("eta", b.initial_modes), ("etadot", b.initial_mode_rates)):
-            for i, v in enumerate(vals):
-                nm = f"{b.name}.{key}_{i+1}"
-                if nm not in idx:
-                    raise ValueError(f"bodies: body {b.name} has fewer modes than its initial_{'modes' if key == 'eta' else 'mode_rates'}")
-                x[idx[nm]] = v
-    return x
-
-
-def fit_loops(loops_fn, layout: Layout, scene, x0: np.ndarray, p: np.ndarray, t0: float = 0.0,
-              tol: float = 1e-12, max_iter: int = 50) -> np.ndarray:
-    """Make the initial state satisfy the loop-closure constraints phi = 0 and phidot = 0.
-
-    Positions: Gauss-Newton with minimum-norm steps on the free joint coordinates (revolute and
-    prismatic joints that are neither prescribed nor ``hold``); velocities: the minimum-norm change
-    of the free joint rates (spherical ones included). Modal coordinates and the root are kept.
-    """
-    if not scene.loops:
-        return x0
-    idx = {nm: i for i, nm in enumerate(layout.x)}
-    pos, rate = [], []
-    for b in scene.bodies:
-        j = b.joint
-        if j.hold or j.drive == "prescribed":
-            continue
-        if j.type in ("revolute", "prismatic"):
-            pos.append((idx[f"{b.name}.q"], idx[f"{b.name}.u"] - layout.n_q))
-            rate.append(idx[f"{b.name}.u"])
-        elif j.type == "spherical":
-            rate += [idx[f"{b.name}.omega_rel_{a}"] for a in "xyz"]
-    x = np.array(x0, dtype=float)
-    cols = [c for _, c in pos]
-
-    def ev():
-        return (np.array(v) for v in loops_fn(t0, x, p))
-
-    for _ in range(max_iter):
-        phi, _, B = ev()
-        phi = phi.ravel()
-        if np.linalg.norm(phi) <= tol:
-            break
-        if not pos:
-            break
-        step = np.linalg.lstsq(B[:, cols], -phi, rcond=None)[0]
-        x[[i for i, _ in pos]] += step
-    phi, _, B = ev()
-    if np.linalg.norm(phi) > 1e3 * tol:
-        raise SceneError(f"loops: cannot close the loops from the initial joint coordinates (|phi| = "
-                         f"{np.linalg.norm(phi):.3g} m after {max_iter} Newton steps on "
-                         f"{len(pos)} free joint coordinates); give initial joint coordinates (q0) closer to an "
-                         "assembled configuration, or release a joint (hold: false)")
-    ucols = [i - layout.n_q for i in rate]
-    for _ in range(2):
-        _, phid, B = ev()
-        if not rate:
-            break
-        x[rate] += np.linalg.lstsq(B[:, ucols], -phid.ravel(), rcond=None)[0]
-    _, phid, _ = ev()
-    if np.linalg.norm(phid) > 1e-9 * max(1.0, np.abs(x).max()):
-        raise SceneError(f"loops: cannot make the initial velocities consistent (|dphi/dt| = {np.linalg.norm(phid):.3g}); "
-                         "release a joint rate (hold: false)")
-    return x
+        xn = x + ca.vertcat(type(x)(self.nq, 1), scatter(rot, self.nu, delta))
+        return ca.Function(f"{self.name}_tisserand_project", [t, x, p], [xn], ["t", "x", "p"], ["x_projected"])

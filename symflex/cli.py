@@ -39,16 +39,13 @@ def cmd_run(args) -> int:
     scene = load_scene(args.scene or default_scene())
     out = Path(args.out) if args.out else Path("out") / scene.name
     say = _progress(args.quiet)
-    say(f"scene {scene.name}: {scene.body.source_type} body, frame {scene.body.frame}")
+    say(f"scene {scene.name}: {len(scene.bodies)} bod{'y' if len(scene.bodies) == 1 else 'ies'}")
     r = run_scene(scene, out, cache=args.cache, progress=say, plot=not args.no_plot)
-    if r.prepared.effects is not None and scene.effects.mode != "all":
-        print(f"effects ({scene.effects.mode}, tolerance {scene.effects.tolerance:g}):")
-        for line in r.prepared.effects.lines():
-            print(f"  {line}")
-    for name, rep in (r.prepared.body_effects or {}).items():
-        print(f"effects of body {name} (list):")
-        for line in rep.lines():
-            print(f"  {line}")
+    if scene.effects.mode != "all":
+        for name, rep in r.prepared.body_effects.items():
+            print(f"effects of body {name} ({scene.effects.mode}, tolerance {scene.effects.tolerance:g}):")
+            for line in rep.lines():
+                print(f"  {line}")
     st = r.result.stats
     say(f"done: {st.get('nsteps', '?')} steps, integration {st['wall_time_s'] * 1e3:.1f} ms, "
         f"total {r.summary['timings_s']['total_s']:.2f} s")
@@ -63,7 +60,7 @@ def cmd_run(args) -> int:
 
 def cmd_generate(args) -> int:
     from .codegen import compile_bundle
-    from .pipeline import generate, prepare
+    from .pipeline import equation_counts, generate, prepare
     from .scene import load_scene
     scene = load_scene(args.scene)
     say = _progress(args.quiet)
@@ -76,13 +73,15 @@ def cmd_generate(args) -> int:
         print(Path(args.out) / f)
     if args.values:
         from .codegen import write_values
-        from .model import Layout
         from .pipeline import parameter_vector
         from .run import initial_x
-        lay = Layout.from_dict(bundle.manifest["layout"])
+        lay = bundle.manifest.layout
         print(write_values(Path(args.out), bundle.name, prep.scene, parameter_vector(prep, lay),
                            initial_x(prep.scene, lay)))
-    print(f"operations: {json.dumps(eqs.counts)}")
+    counts = equation_counts(prep, eqs)
+    for body, c in counts["bodies"].items():
+        print(f"operations of {body}: {json.dumps(c)}")
+    print(f"operations: {json.dumps(counts['total'])}")
     return 0
 
 

@@ -10,7 +10,6 @@ is written to a temporary name and renamed, so nothing is left half-written.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import re
@@ -23,6 +22,7 @@ from pathlib import Path
 import casadi as ca
 import jinja2
 
+from .manifest import Manifest
 from .model import CasadiModel
 from .resources import templates_dir
 
@@ -42,7 +42,7 @@ class CodeBundle:
     directory: Path
     name: str
     sources: tuple
-    manifest: dict
+    manifest: Manifest
 
     @property
     def library(self) -> Path:
@@ -120,7 +120,8 @@ def resolve_opt(opt: str, c_bytes: int) -> str:
 
 
 def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeBundle:
-    """Write the C project of ``model`` into ``directory`` (created if needed)."""
+    """Write the C project of ``model`` into ``directory`` (created if needed); ``manifest`` holds the
+    keys the pipeline knows (digest, versions, structure, counts, ...), codegen adds the rest."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     name = model.name
@@ -144,15 +145,15 @@ def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeB
         fn = out.format(name=name)
         write_atomic(directory / fn, env.get_template(tpl).render(**ctx))
         files.append(fn)
-    full_manifest = dict(manifest, name=name, layout=model.layout.to_dict(), functions=table,
-                         files=sorted(files), c_bytes=len(c_src), opt_level_used=ctx["opt"])
-    write_atomic(directory / "manifest.json", json.dumps(full_manifest, indent=2, sort_keys=True) + "\n")
+    full_manifest = Manifest.from_dict(dict(manifest, name=name, layout=model.layout.to_dict(), functions=table,
+                                            files=sorted(files), c_bytes=len(c_src), opt_level_used=ctx["opt"]))
+    write_atomic(directory / "manifest.json", full_manifest.to_json())
     return CodeBundle(directory, name, tuple(sorted(files)), full_manifest)
 
 
 def compile_bundle(bundle: CodeBundle, opt: str = "auto", cc: str | None = None) -> Path:
     """Compile the bundle into ``lib<name>.so`` with the strict flags; returns its path."""
-    opt = resolve_opt(opt, bundle.manifest.get("c_bytes", 0)) if opt == "auto" else opt
+    opt = resolve_opt(opt, bundle.manifest.c_bytes) if opt == "auto" else opt
     size = (bundle.directory / f"{bundle.name}.c").stat().st_size
     limit = float(os.environ.get("SYMFLEX_MAX_C_MB", "200")) * 1e6
     if size > limit:

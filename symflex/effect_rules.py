@@ -37,18 +37,27 @@ class MotionBounds:
     axis: np.ndarray | None  # fixed rotation axis (body components) if known
 
 
+_UNBOUNDED = MotionBounds(math.inf, math.inf, math.inf, math.inf, True, None)   # a motion not known in advance
+
+
+def _prescribed_motion(scene):
+    """A prescribed motion in CasADi: (time symbol t, angle theta(t), origin R(t))."""
+    import casadi as ca
+
+    from . import expr as ex
+    t = ca.SX.sym("t")
+    vals = {k: float(v) for k, v in scene.parameters.items()}
+    vals["t"] = t
+    th = ca.SX(ex.to_casadi(scene.motion.angle, vals))
+    return t, th, ca.vertcat(*[ca.SX(ex.to_casadi(e, vals)) for e in scene.motion.position])
+
+
 def motion_bounds(scene, body_at_rest: bool) -> MotionBounds:
     """Bounds of the frame's motion: sampled from a prescribed motion, from the initial state of a free one."""
     g = float(np.linalg.norm(scene.gravity))
     if scene.motion.kind == "prescribed":
         import casadi as ca
-
-        from . import expr as ex
-        t = ca.SX.sym("t")
-        vals = {k: float(v) for k, v in scene.parameters.items()}
-        vals["t"] = t
-        th = ca.SX(ex.to_casadi(scene.motion.angle, vals))
-        R = ca.vertcat(*[ca.SX(ex.to_casadi(e, vals)) for e in scene.motion.position])
+        t, th, R = _prescribed_motion(scene)
         thd, Rd = ca.jacobian(th, t), ca.jacobian(R, t)
         thdd, Rdd = ca.jacobian(thd, t), ca.jacobian(Rd, t)
         f = ca.Function("bounds", [t], [thd, thdd, ca.norm_2(Rd), ca.norm_2(Rdd)])
@@ -63,8 +72,7 @@ def motion_bounds(scene, body_at_rest: bool) -> MotionBounds:
     if body_at_rest and om == 0 and not loaded:
         return MotionBounds(0.0, float(np.linalg.norm(ini.velocity)), 0.0, 0.0, False, None)
     if loaded:
-        inf = math.inf
-        return MotionBounds(inf, inf, inf, inf, True, None)
+        return _UNBOUNDED
     axis = np.array(ini.angular_velocity) / om if om > 0 else None
     return MotionBounds(om, float(np.linalg.norm(ini.velocity)), 0.0, 0.0, True, axis)
 
@@ -109,26 +117,17 @@ def _in_plane_symmetric(scene, body, oop) -> bool:
     if scene.motion.kind == "prescribed":
         return abs(scene.motion.axis[2]) == 1.0 and scene.motion.position[2] == Num(0.0)
     ini = scene.initial
-    if ini.position[2] or ini.velocity[2] or ini.angular_velocity[0] or ini.angular_velocity[1]:
-        return False
-    if ini.quaternion[1] or ini.quaternion[2]:
-        return False
-    return not any(i < len(ini.modes) and ini.modes[i] or i < len(ini.mode_rates) and ini.mode_rates[i]
-                   for i in oop)
+    return not (ini.position[2] or ini.velocity[2] or ini.angular_velocity[0] or ini.angular_velocity[1]
+                or ini.quaternion[1] or ini.quaternion[2] or _initially_moving(ini, oop))
 
 
 def _axial_unexcited(scene, axial) -> bool:
     """Nothing drives the beam's axial modes: a non-rotating prescribed frame, no axial acceleration, force or
     gravity, and no initial axial motion (the modal mass and stiffness do not couple them to bending)."""
     import casadi as ca
-
-    from . import expr as ex
     if scene.motion.kind != "prescribed":
         return False
-    t = ca.SX.sym("t")
-    vals = {k: float(v) for k, v in scene.parameters.items()}
-    vals["t"] = t
-    th = ca.SX(ex.to_casadi(scene.motion.angle, vals))
+    t, th, R = _prescribed_motion(scene)
     if ca.depends_on(th, t):
         return False
     k = np.array(scene.motion.axis)
@@ -136,80 +135,110 @@ def _axial_unexcited(scene, axial) -> bool:
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     A = np.eye(3) + math.sin(th0) * K + (1 - math.cos(th0)) * K @ K
     ex_ = A[:, 0]                          # body x in inertial components
-    R = ca.vertcat(*[ca.SX(ex.to_casadi(e, vals)) for e in scene.motion.position])
     if ca.depends_on(ca.dot(ca.DM(ex_), R), t):
         return False
     if abs(float(np.dot(ex_, scene.gravity))) > 0:
         return False
     if any(ld.kind == "force" for ld in scene.loads):
         return False
-    ini = scene.initial
-    return not any(i < len(ini.modes) and ini.modes[i] or i < len(ini.mode_rates) and ini.mode_rates[i]
-                   for i in axial)
+    return not _initially_moving(scene.initial, axial)
+
+
+def _initially_moving(ini, modes) -> bool:
+    """Any of the modes ``modes`` has an initial displacement or rate."""
+    return any(i < len(ini.modes) and ini.modes[i] or i < len(ini.mode_rates) and ini.mode_rates[i] for i in modes)
 
 
 def resolve(scene, spec_body, body, inv, inv_linear) -> EffectReport:
     """Decide, effect by effect, what the scene keeps and why.
 
-    ``body``: the source body (before the frame basis; its mode indices are the scene's),
-    ``inv``: the invariants in the frame's basis, ``inv_linear``: the same without second-order shapes.
+    Parameters
+    ----------
+    scene : Scene
+    spec_body : the scene's body (frame, damping, source type)
+    body : the source body, before the frame basis (its mode indices are the scene's)
+    inv, inv_linear : the invariants in the frame's basis, and the same without second-order shapes
+
+    Returns
+    -------
+    EffectReport
+        One decision per effect, and the modes removed (a SceneError if the frame or the body forbids that).
     """
     es = scene.effects
-    tol = es.tolerance
+    c = _context(scene, spec_body, body, inv, inv_linear)
+    absent = _absences(c)
+    decisions = []
+    for e in EFFECTS:
+        if e in absent:   # auto drops an exact zero; all and lists report it as absent
+            decisions.append(Decision(e, "dropped", f"exactly zero: {absent[e]}") if es.mode == "auto"
+                             else Decision(e, "absent", absent[e]))
+        elif es.mode == "all":
+            decisions.append(Decision(e, "kept", "effects: all"))
+        elif es.mode == "list":
+            decisions.append(Decision(e, "kept", "listed in effects") if e in es.names else
+                             Decision(e, "dropped", "not listed in effects"))
+        else:
+            decisions.append(_auto(e, c))
+    dropped_modes = _dropped_modes(decisions, c.classes, spec_body, body)
+    return EffectReport(es.mode, es.tolerance, tuple(decisions), tuple(sorted(set(dropped_modes))))
+
+
+def _context(scene, spec_body, body, inv, inv_linear) -> SimpleNamespace:
+    """What the decision reads: the scene, the body, the motion's bounds (sampled only under ``auto``) and the
+    views of the invariants the estimates use."""
     planar = scene.planar
     n = inv.n_modes
-    classes = mode_classes(body, spec_body.source_type)
     ini = scene.initial
     at_rest = not any(ini.modes) and not any(ini.mode_rates)
     # the motion's bounds matter only to auto (and sampling a prescribed motion costs a little)
-    mb = motion_bounds(scene, at_rest) if es.mode == "auto" else \
-        MotionBounds(math.inf, math.inf, math.inf, math.inf, True, None)
+    mb = motion_bounds(scene, at_rest) if scene.effects.mode == "auto" else _UNBOUNDED
     prescribed = scene.motion.kind == "prescribed"
-    reactions = any(o.kind.startswith("reaction") for o in scene.outputs)
-    fixed_origin = prescribed and mb.speed == 0.0
     axis = np.array([0.0, 0.0, 1.0]) if planar else mb.axis
     K = np.diag(inv.K) if n else np.zeros(0)
     Me = np.diag(inv.Me) if n else np.zeros(0)
     w2 = np.where(K > 0, K / np.where(Me > 0, Me, 1.0), 0.0)
-
-    J2lin = inv_linear.J2 if n else np.zeros((0, 0, 3, 3))
-    J2g = inv.J2 - inv_linear.J2 if inv.second_order else None
-    S = _planar_view(inv.S, "vec_xy", planar)
-    alpha = _planar_view(inv.alpha, "vec_z", planar)
-    G = _planar_view(inv.G, "vec_z", planar) if n > 1 else np.zeros(0)
-    J1f = _axis_form(inv.J1, axis) if n else np.zeros(0)
-
     # A relative stiffness change r shifts a frequency by r/2: in a free vibration (modes moving at t = 0) the
     # phase error grows to r/2 * omega_j * t_end, so the estimate is r times max(1, omega_j t_end / 2);
     # a response forced from rest is quasi-static-like and changes by about r.
     free_vibration = not at_rest
     drift = np.maximum(1.0, 0.5 * np.sqrt(w2) * scene.simulation.t_end) if free_vibration else np.ones(n)
+    return SimpleNamespace(
+        scene=scene, spec_body=spec_body, body=body, inv=inv, n=n, mb=mb,
+        classes=mode_classes(body, spec_body.source_type), prescribed=prescribed,
+        reactions=any(o.kind.startswith("reaction") for o in scene.outputs),
+        fixed_origin=prescribed and mb.speed == 0.0,
+        axis=axis,                  # the rotation axis of the estimates (z in a planar scene; None: any)
+        K=K, Me=Me, w2=w2,          # diag K, diag Me, omega_j^2
+        J2lin=inv_linear.J2 if n else np.zeros((0, 0, 3, 3)),          # J2 without the second-order shapes
+        J2g=inv.J2 - inv_linear.J2 if inv.second_order else None,     # its geometric part
+        G=_planar_view(inv.G, "vec_z", planar) if n > 1 else np.zeros(0),
+        J1f=_axis_form(inv.J1, axis) if n else np.zeros(0), drift=drift,
+        drift_note=" x max(1, omega_j t_end / 2) (free vibration)" if free_vibration else "")
 
-    def diag_ratio(T3):
-        """max_j |k^T T_jj k| / K_jj, times the phase drift of a free vibration."""
-        if T3 is None or not n:
-            return 0.0
-        d = _axis_form(np.stack([T3[j, j] for j in range(n)]), axis)
-        return float(np.max(np.where(K > 0, drift * d / np.where(K > 0, K, 1.0), math.inf)))
 
-    drift_note = " x max(1, omega_j t_end / 2) (free vibration)" if free_vibration else ""
+def _diag_ratio(c: SimpleNamespace, T3) -> float:
+    """max_j |k^T T_jj k| / K_jj, times the phase drift of a free vibration."""
+    if T3 is None or not c.n:
+        return 0.0
+    d = _axis_form(np.stack([T3[j, j] for j in range(c.n)]), c.axis)
+    return float(np.max(np.where(c.K > 0, c.drift * d / np.where(c.K > 0, c.K, 1.0), math.inf)))
 
-    def absent(e, why):
-        return Decision(e, "absent", why)
 
-    # absence: the scene has no such terms at all
+def _absences(c: SimpleNamespace) -> dict:
+    """Effect -> why the scene has no such terms at all (its invariants vanish, or nothing produces them)."""
+    inv, n, planar, spec_body = c.inv, c.n, c.scene.planar, c.spec_body
     ab = {}
-    if _zero(S) and _zero(alpha):
+    if _zero(_planar_view(inv.S, "vec_xy", planar)) and _zero(_planar_view(inv.alpha, "vec_z", planar)):
         ab["rigid_coupling"] = f"S and alpha vanish (frame {spec_body.frame}, the body's zero pattern)"
     if n < 2:
         ab["coriolis_coupling"] = "fewer than two modes: G_mk needs two"
-    elif np.abs(G).max(initial=0.0) <= _ZERO * max(float(np.abs(inv.Me).max()), 1e-300):
+    elif np.abs(c.G).max(initial=0.0) <= _ZERO * max(float(np.abs(inv.Me).max()), 1e-300):
         ab["coriolis_coupling"] = "G_mk = 0 for this body (modes along one direction)"
     jscale = math.sqrt(max(float(np.abs(inv.J0).max()), 1e-300) * max(float(np.abs(inv.Me).max(initial=0.0)), 1e-300))
     mscale = max(float(np.abs(inv.Me).max(initial=0.0)), 1e-300)
     zaxis = np.array([0.0, 0.0, 1.0]) if planar else None     # structural absence: any rotation in 3-D
     J1a = _axis_form(inv.J1, zaxis) if n else np.zeros(0)
-    J2a = _axis_form(J2lin, zaxis) if n else np.zeros(0)
+    J2a = _axis_form(c.J2lin, zaxis) if n else np.zeros(0)
     if not n or (float(J1a.max(initial=0.0)) <= _ZERO * jscale and float(J2a.max(initial=0.0)) <= _ZERO * mscale):
         ab["inertia_variation"] = "J1 and J2 vanish" + (" about z" if planar else "")
     if not n or float(J2a.max(initial=0.0)) <= _ZERO * mscale:
@@ -217,33 +246,21 @@ def resolve(scene, spec_body, body, inv, inv_linear) -> EffectReport:
     if not inv.second_order:
         ab["geometric_stiffening"] = ("no second-order shapes (a beam with geometric_stiffening: true "
                                       "and ends clamped-free or pinned-free has them)")
-    if not any(scene.gravity):
+    if not any(c.scene.gravity):
         ab["gravity"] = "gravity is zero"
     if not spec_body.damped or not n:
         ab["damping"] = "damping_ratio and rayleigh are 0"
-    if not classes["axial"]:
+    if not c.classes["axial"]:
         ab["axial_modes"] = "no axial modes (beam axial_modes: 0, or not a beam)"
     if planar:
         ab["out_of_plane"] = "planar scene: out-of-plane motion is excluded"
-    elif not classes["out_of_plane"]:
+    elif not c.classes["out_of_plane"]:
         ab["out_of_plane"] = "no out-of-plane (z) modes"
+    return ab
 
-    ctx = SimpleNamespace(mb=mb, tol=tol, scene=scene, body=body, spec_body=spec_body, inv=inv, n=n, K=K, Me=Me,
-                          w2=w2, axis=axis, G=G, J1f=J1f, J2lin=J2lin, J2g=J2g, classes=classes,
-                          prescribed=prescribed, reactions=reactions, fixed_origin=fixed_origin,
-                          diag_ratio=diag_ratio, drift=drift, drift_note=drift_note)
-    decisions = []
-    for e in EFFECTS:
-        if e in ab:   # auto drops an exact zero; all and lists report it as absent
-            decisions.append(Decision(e, "dropped", f"exactly zero: {ab[e]}") if es.mode == "auto"
-                             else absent(e, ab[e]))
-        elif es.mode == "all":
-            decisions.append(Decision(e, "kept", "effects: all"))
-        elif es.mode == "list":
-            decisions.append(Decision(e, "kept", "listed in effects") if e in es.names else
-                             Decision(e, "dropped", "not listed in effects"))
-        else:
-            decisions.append(_auto(e, ctx))
+
+def _dropped_modes(decisions, classes: dict, spec_body, body) -> tuple:
+    """The source body's modes that the dropped mode effects remove; raises if the frame or body forbids it."""
     dropped_modes = ()
     for e, key in (("axial_modes", "axial"), ("out_of_plane", "out_of_plane")):
         if any(d.effect == e and d.status == "dropped" for d in decisions):
@@ -254,105 +271,128 @@ def resolve(scene, spec_body, body, inv, inv_linear) -> EffectReport:
     if dropped_modes and len(dropped_modes) == body.n_modes:
         raise SceneError("effects: dropping these modes leaves the body without modes; keep axial_modes or "
                          "out_of_plane")
-    return EffectReport(es.mode, tol, tuple(decisions), tuple(sorted(set(dropped_modes))))
+    return dropped_modes
 
 
-def _auto(e, c: SimpleNamespace) -> Decision:
+def _auto(e: str, c: SimpleNamespace) -> Decision:
     """``auto``: exact zeros first, then the nondimensional estimate against the tolerance."""
-    mb, tol = c.mb, c.tol
-    om = mb.omega
-    prescribed, reactions, fixed_origin = c.prescribed, c.reactions, c.fixed_origin
-
-    def keep(why, est=None):
-        return Decision(e, "kept", why, est)
-
-    def drop(why, est=None):
-        return Decision(e, "dropped", why, est)
-
-    def by_estimate(est, what):
-        if est < tol:
-            return drop(f"{what} = {est:.3g} < tolerance {tol:g}", est)
-        return keep(f"{what} = {est:.3g} >= tolerance {tol:g}" if math.isfinite(est) else
-                    f"{what} not bounded in advance (loads on a free frame)", est)
-
+    mb, prescribed, reactions, fixed_origin = c.mb, c.prescribed, c.reactions, c.fixed_origin
     if e == "gravity":
-        return keep("gravity is given")
+        return _keep(e, "gravity is given")
     if e == "damping":
-        K, w2 = c.K, c.w2
-        # the largest decay over the run: modal zeta_j = zeta + alpha / (2 omega_j) + beta omega_j / 2
-        alpha, beta = c.spec_body.rayleigh
-        om = np.sqrt(np.maximum(np.asarray(w2, dtype=float), 1e-300))
-        est = float(np.max((c.spec_body.damping_ratio + alpha / (2 * om) + beta * om / 2) * om)) * c.scene.simulation.t_end
-        return by_estimate(est, "decay over the run max_j zeta_j * omega_j * t_end (modal and Rayleigh)")
-    if not mb.rotating:
-        if e == "gyroscopic":
-            if not reactions or fixed_origin or not prescribed:
-                return drop("the frame does not rotate (omega = 0): the transport terms vanish"
-                            + ("" if not prescribed or fixed_origin else " in the modal rows, and no reaction outputs"))
-            return keep("the frame does not rotate, but v x P enters the reaction torque of a moving origin")
-        if e in ("inertia_variation", "centrifugal_softening"):
-            return drop("the frame does not rotate (omega = 0): J(eta) enters only through omega")
-        if e == "coriolis_coupling":
-            if reactions:
-                return keep("the frame does not rotate, but reaction outputs see Gamma(eta)")
-            return drop("the frame does not rotate (omega = 0): G enters the modal rows only through omega")
+        return _damping(e, c)
+    if not mb.rotating and e in ("gyroscopic", "inertia_variation", "centrifugal_softening", "coriolis_coupling"):
+        return _still_frame(e, c)
     if e == "gyroscopic":
         if prescribed and fixed_origin and not reactions:
-            return drop("prescribed rotation about a fixed origin without reaction outputs: the transport "
-                        "terms enter only the reactions, and v . (omega x S) vanishes")
-        return keep(f"the frame rotates (max |omega| = {om:.3g} rad/s)" if math.isfinite(om) else
-                    "the frame may rotate (loads on a free frame)")
+            return _drop(e, "prescribed rotation about a fixed origin without reaction outputs: the transport "
+                         "terms enter only the reactions, and v . (omega x S) vanishes")
+        return _keep(e, f"the frame rotates (max |omega| = {mb.omega:.3g} rad/s)" if math.isfinite(mb.omega) else
+                     "the frame may rotate (loads on a free frame)")
     if e == "rigid_coupling":
         if prescribed and fixed_origin and mb.omega_dot == 0 and not reactions:
-            return drop("prescribed constant-rate rotation about a fixed origin without reaction outputs: "
-                        "S and alpha multiply only zero frame accelerations")
-        return keep("S, alpha couple the frame's accelerations to the modes")
+            return _drop(e, "prescribed constant-rate rotation about a fixed origin without reaction outputs: "
+                         "S and alpha multiply only zero frame accelerations")
+        return _keep(e, "S, alpha couple the frame's accelerations to the modes")
     if e == "centrifugal_softening":
-        return by_estimate(om**2 * c.diag_ratio(c.J2lin), "Omega^2 |J2_jj| / K_jj" + c.drift_note)
+        return _by_estimate(e, mb.omega**2 * _diag_ratio(c, c.J2lin), "Omega^2 |J2_jj| / K_jj" + c.drift_note, c)
     if e == "inertia_variation":
-        if not prescribed:
-            return keep("a rotating free frame: J(eta) enters its rotation")
-        if reactions:
-            return keep("reaction outputs see J(eta)")
-        J1f = c.J1f
-        if J1f.size and float(J1f.max()) > _ZERO * max(float(np.abs(c.inv.J1).max()), 1e-300):
-            return keep("centrifugal load 1/2 omega . J1_j omega is nonzero")
-        return by_estimate(om**2 * c.diag_ratio(c.J2lin),
-                           "Omega^2 |J2_jj| / K_jj" + c.drift_note + " (the J1 load is zero)")
+        return _inertia_variation(e, c)
     if e == "coriolis_coupling":
         if not prescribed:
-            return keep("a rotating free frame: G enters its angular momentum")
+            return _keep(e, "a rotating free frame: G enters its angular momentum")
         if reactions:
-            return keep("reaction outputs see Gamma(eta)")
-        inv, n = c.inv, c.n
-        Me, w2 = c.Me, c.w2
-        G = np.asarray(c.G)
-        est = 0.0
-        for j in range(n):
-            for k in range(n):
-                if j != k:
-                    gjk = np.atleast_1d(G[j, k])
-                    g = float(abs(gjk @ c.axis)) if c.axis is not None and gjk.size == 3 else \
-                        float(np.linalg.norm(gjk))     # only k . G_jk acts for rotation about a fixed axis k
-                    wjk = math.sqrt(math.sqrt(w2[j] * w2[k])) if w2[j] * w2[k] > 0 else 0.0
-                    dr = max(c.drift[j], c.drift[k])
-                    est = max(est, dr * om * g / math.sqrt(Me[j] * Me[k]) / wjk if wjk > 0 else math.inf)
-        return by_estimate(est, "Omega |G_jk| / (sqrt(M_jj M_kk) omega)" + c.drift_note)
+            return _keep(e, "reaction outputs see Gamma(eta)")
+        return _by_estimate(e, _coriolis_estimate(c), "Omega |G_jk| / (sqrt(M_jj M_kk) omega)" + c.drift_note, c)
     if e == "geometric_stiffening":
-        inv, n = c.inv, c.n
-        est = om**2 * c.diag_ratio(c.J2g)
-        if inv.S2 is not None and n:
-            K = c.K
-            s2 = c.drift * np.array([np.linalg.norm(inv.S2[j, j]) for j in range(n)]) / np.where(K > 0, K, 1.0)
-            est += 2 * (mb.accel + om * mb.speed) * float(s2.max())
-        return by_estimate(est, "(Omega^2 |J2g_jj| + 2 |a| |S2_jj|) / K_jj" + c.drift_note)
+        return _geometric_stiffening(e, c)
     if e == "axial_modes":
         if _axial_unexcited(c.scene, c.classes["axial"]):
-            return drop("nothing drives the axial modes (no rotation, axial acceleration, force or gravity)")
-        return keep("the axial modes are driven (rotation, axial acceleration, forces or gravity)")
+            return _drop(e, "nothing drives the axial modes (no rotation, axial acceleration, force or gravity)")
+        return _keep(e, "the axial modes are driven (rotation, axial acceleration, forces or gravity)")
     if e == "out_of_plane":
         if _in_plane_symmetric(c.scene, c.body, c.classes["out_of_plane"]):
-            return drop("the scene is symmetric about the xy plane: out-of-plane modes stay zero")
-        return keep("out-of-plane motion is excited")
+            return _drop(e, "the scene is symmetric about the xy plane: out-of-plane modes stay zero")
+        return _keep(e, "out-of-plane motion is excited")
     raise AssertionError(e)  # pragma: no cover
 
+
+def _keep(e: str, why: str, est: float | None = None) -> Decision:
+    return Decision(e, "kept", why, est)
+
+
+def _drop(e: str, why: str, est: float | None = None) -> Decision:
+    return Decision(e, "dropped", why, est)
+
+
+def _by_estimate(e: str, est: float, what: str, c: SimpleNamespace) -> Decision:
+    """Drop ``e`` if the estimate ``est`` of the group ``what`` is below the tolerance, else keep it."""
+    tol = c.scene.effects.tolerance
+    if est < tol:
+        return _drop(e, f"{what} = {est:.3g} < tolerance {tol:g}", est)
+    return _keep(e, f"{what} = {est:.3g} >= tolerance {tol:g}" if math.isfinite(est) else
+                 f"{what} not bounded in advance (loads on a free frame)", est)
+
+
+def _still_frame(e: str, c: SimpleNamespace) -> Decision:
+    """The effects that act through omega, in a frame that does not rotate (omega = 0)."""
+    prescribed, reactions, fixed_origin = c.prescribed, c.reactions, c.fixed_origin
+    if e == "gyroscopic":
+        if not reactions or fixed_origin or not prescribed:
+            return _drop(e, "the frame does not rotate (omega = 0): the transport terms vanish"
+                         + ("" if not prescribed or fixed_origin else " in the modal rows, and no reaction outputs"))
+        return _keep(e, "the frame does not rotate, but v x P enters the reaction torque of a moving origin")
+    if e in ("inertia_variation", "centrifugal_softening"):
+        return _drop(e, "the frame does not rotate (omega = 0): J(eta) enters only through omega")
+    if reactions:   # coriolis_coupling
+        return _keep(e, "the frame does not rotate, but reaction outputs see Gamma(eta)")
+    return _drop(e, "the frame does not rotate (omega = 0): G enters the modal rows only through omega")
+
+
+def _damping(e: str, c: SimpleNamespace) -> Decision:
+    """The largest decay over the run: modal zeta_j = zeta + alpha / (2 omega_j) + beta omega_j / 2."""
+    alpha, beta = c.spec_body.rayleigh
+    om = np.sqrt(np.maximum(np.asarray(c.w2, dtype=float), 1e-300))
+    est = float(np.max((c.spec_body.damping_ratio + alpha / (2 * om) + beta * om / 2) * om)) * c.scene.simulation.t_end
+    return _by_estimate(e, est, "decay over the run max_j zeta_j * omega_j * t_end (modal and Rayleigh)", c)
+
+
+def _inertia_variation(e: str, c: SimpleNamespace) -> Decision:
+    """A rotating frame: J(eta) enters a free frame's rotation, the reactions, or the modes by its J1 load."""
+    if not c.prescribed:
+        return _keep(e, "a rotating free frame: J(eta) enters its rotation")
+    if c.reactions:
+        return _keep(e, "reaction outputs see J(eta)")
+    J1f = c.J1f
+    if J1f.size and float(J1f.max()) > _ZERO * max(float(np.abs(c.inv.J1).max()), 1e-300):
+        return _keep(e, "centrifugal load 1/2 omega . J1_j omega is nonzero")
+    return _by_estimate(e, c.mb.omega**2 * _diag_ratio(c, c.J2lin),
+                        "Omega^2 |J2_jj| / K_jj" + c.drift_note + " (the J1 load is zero)", c)
+
+
+def _coriolis_estimate(c: SimpleNamespace) -> float:
+    """max over j != k of Omega |G_jk| / (sqrt(M_jj M_kk) sqrt(omega_j omega_k)), times the phase drift."""
+    om, n, Me, w2 = c.mb.omega, c.n, c.Me, c.w2
+    G = np.asarray(c.G)
+    est = 0.0
+    for j in range(n):
+        for k in range(n):
+            if j != k:
+                gjk = np.atleast_1d(G[j, k])
+                g = float(abs(gjk @ c.axis)) if c.axis is not None and gjk.size == 3 else \
+                    float(np.linalg.norm(gjk))     # only k . G_jk acts for rotation about a fixed axis k
+                wjk = math.sqrt(math.sqrt(w2[j] * w2[k])) if w2[j] * w2[k] > 0 else 0.0
+                dr = max(c.drift[j], c.drift[k])
+                est = max(est, dr * om * g / math.sqrt(Me[j] * Me[k]) / wjk if wjk > 0 else math.inf)
+    return est
+
+
+def _geometric_stiffening(e: str, c: SimpleNamespace) -> Decision:
+    """The stiffening of the second-order shapes by the centrifugal and the frame's accelerations."""
+    inv, n, mb = c.inv, c.n, c.mb
+    est = mb.omega**2 * _diag_ratio(c, c.J2g)
+    if inv.S2 is not None and n:
+        K = c.K
+        s2 = c.drift * np.array([np.linalg.norm(inv.S2[j, j]) for j in range(n)]) / np.where(K > 0, K, 1.0)
+        est += 2 * (mb.accel + mb.omega * mb.speed) * float(s2.max())
+    return _by_estimate(e, est, "(Omega^2 |J2g_jj| + 2 |a| |S2_jj|) / K_jj" + c.drift_note, c)

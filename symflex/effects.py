@@ -181,44 +181,33 @@ def _renumbered_outputs(outputs, dropped, keep, body: str | None = None) -> tupl
     return tuple(outs)
 
 
-def effective_jointed_scene(scene, reports: list, n_source_modes: list):
-    """A scene of jointed bodies with each body's dropped effects taken out (``effects`` as a list
-    applies to every body): damping per body, gravity for the scene, dropped modes in the body's
-    initial_modes / initial_mode_rates and its modal outputs."""
-    bodies, outputs, gravity = list(scene.bodies), tuple(scene.outputs), scene.gravity
+def effective_scene(scene, reports: list, n_source_modes: list):
+    """The scene with each body's dropped forcing effects and modes taken out (what the model is
+    built from): damping per body, gravity for the scene (dropped if any body drops it: the
+    decision is the same for all), and the dropped modes taken out of the initial modal values
+    (the body's, or in a one-body scene the ``initial`` block's) and of its modal outputs."""
+    bodies, changes = list(scene.bodies), {}
     for i, (rep, n_src) in enumerate(zip(reports, n_source_modes)):
         b = bodies[i]
         if rep.off("gravity"):
-            gravity = (0.0, 0.0, 0.0)
+            changes["gravity"] = (0.0, 0.0, 0.0)
         if rep.off("damping"):
             b = _undamped(b)
         if rep.dropped_modes:
             dropped = rep.dropped_modes
             keep = [k for k in range(n_src) if k not in dropped]
-            b = replace(b, initial_modes=_kept_values(b.initial_modes, dropped, f"bodies[{i}].initial_modes"),
-                        initial_mode_rates=_kept_values(b.initial_mode_rates, dropped,
-                                                        f"bodies[{i}].initial_mode_rates"))
-            outputs = _renumbered_outputs(outputs, dropped, keep, b.name)
-        bodies[i] = b
-    return replace(scene, bodies=tuple(bodies), outputs=outputs, gravity=gravity)
-
-
-def effective_scene(scene, report: EffectReport, n_source_modes: int):
-    """The scene with the dropped forcing effects and modes taken out (what the model is built from)."""
-    changes = {}
-    body = scene.body
-    if report.off("gravity"):
-        changes["gravity"] = (0.0, 0.0, 0.0)
-    if report.off("damping"):
-        body = _undamped(body)
-    if report.dropped_modes:
-        dropped = report.dropped_modes
-        keep = [i for i in range(n_source_modes) if i not in dropped]
-        ini = scene.initial
-        changes["initial"] = replace(ini, modes=_kept_values(ini.modes, dropped, "initial.modes", n_source_modes),
-                                     mode_rates=_kept_values(ini.mode_rates, dropped, "initial.mode_rates",
-                                                             n_source_modes))
-        changes["outputs"] = _renumbered_outputs(scene.outputs, dropped, keep)
-    if body is not scene.body:
-        changes["bodies"] = (body,) + tuple(scene.bodies[1:])
+            if scene.jointed:
+                b = replace(b, initial_modes=_kept_values(b.initial_modes, dropped, f"bodies[{i}].initial_modes"),
+                            initial_mode_rates=_kept_values(b.initial_mode_rates, dropped,
+                                                            f"bodies[{i}].initial_mode_rates"))
+            else:
+                ini = scene.initial
+                changes["initial"] = replace(
+                    ini, modes=_kept_values(ini.modes, dropped, "initial.modes", n_src),
+                    mode_rates=_kept_values(ini.mode_rates, dropped, "initial.mode_rates", n_src))
+            changes["outputs"] = _renumbered_outputs(changes.get("outputs", scene.outputs), dropped, keep,
+                                                     b.name if scene.jointed else None)
+        if b is not bodies[i]:
+            bodies[i] = b
+            changes["bodies"] = tuple(bodies)
     return replace(scene, **changes) if changes else scene

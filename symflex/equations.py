@@ -49,6 +49,7 @@ class SymbolicInvariants:
 
 
 def symbolic_invariants(structure: Structure) -> SymbolicInvariants:
+    """One real symbol per free invariant entry of ``structure`` (the forced entries as integers)."""
     n = structure.n_modes
     vals, params = {}, []
     for name, group, idx in invariant_entries(n, structure.second_order, structure.j2_split, structure.fourth_order):
@@ -174,13 +175,64 @@ class BodyEquations:
 
 
 def _cross(a: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
+    """a x b of two 3-vectors."""
     return sp.Matrix([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def derive(structure: Structure) -> BodyEquations:
-    """Derive the body's equations from T (2.18) and U (2.27)."""
+    """Derive the body's equations from T (2.18) and U (2.27).
+
+    Parameters
+    ----------
+    structure : Structure
+        The body's invariant layout: modes, planar or not, zero pattern, second- and fourth-order terms,
+        the dropped term effects, the Tisserand axes and the pruned terms.
+
+    Returns
+    -------
+    BodyEquations
+        ``mass_matrix * wdot = forcing`` with its energies, momenta, constraint and operation counts.
+    """
     n = structure.n_modes
     inv = symbolic_invariants(structure)
+    x = _coordinates(structure, n)
+    k = _mass_distribution(inv, x.eta, n)
+    P = inv.m * x.v + _cross(x.om, k.c) + k.S_eff * x.etad
+    H = _cross(k.c, x.v) + k.J * x.om + k.Gam * x.etad
+    p_eta = k.S_eff.T * x.v + k.Gam.T * x.om + k.Me * x.etad
+    T = (x.v.dot(P) + x.om.dot(H) + x.etad.dot(p_eta)) / 2  # T = 1/2 w . dT/dw, T quadratic in w
+
+    w_syms = [x.vfull[a] for a in x.kept_v] + [x.wfull[a] for a in x.kept_w] + list(x.etad)
+    mom = sp.Matrix([P[a] for a in x.kept_v] + [H[a] for a in x.kept_w] + list(p_eta))
+    M = mom.jacobian(w_syms)
+    eta_rate = mom.jacobian(list(x.eta)) * x.etad if n else sp.zeros(len(w_syms), 1)
+    loads, f = _forcing(structure, inv, x, k, P, H, T, eta_rate)
+    h, Bh, bias = _tisserand_constraint(structure, k.Gam, x)
+
+    if structure.pruned:
+        M, f = prune_terms(M, f, structure.pruned)
+    eqs = BodyEquations(structure, tuple(w_syms), tuple(x.eta), x.vfull, x.wfull, x.etad, loads, M, f, T, k.U, P, H,
+                        h, Bh, bias, inv, k.c, k.S_eff)
+    object.__setattr__(eqs, "counts", count_operations(eqs))
+    return eqs
+
+
+@dataclass(frozen=True)
+class _Coordinates:
+    """The velocity and modal symbols of the derivation, and the velocities the scene keeps."""
+
+    vfull: sp.Matrix     # v_x, v_y, v_z
+    wfull: sp.Matrix     # omega_x, omega_y, omega_z
+    eta: sp.Matrix       # eta_1 .. eta_n
+    etad: sp.Matrix      # etadot_1 .. etadot_n
+    v: sp.Matrix         # v and omega as they enter T: planar scenes keep v_x, v_y and omega_z
+    om: sp.Matrix
+    kept_v: tuple        # the indices of the kept components of v and omega
+    kept_w: tuple
+
+
+def _coordinates(structure: Structure, n: int) -> _Coordinates:
+    """The symbols of the generalized velocities and the modal coordinates (all real)."""
     r = dict(real=True)
     vfull = sp.Matrix(sp.symbols("v_x v_y v_z", **r))
     wfull = sp.Matrix(sp.symbols("omega_x omega_y omega_z", **r))
@@ -193,7 +245,25 @@ def derive(structure: Structure) -> BodyEquations:
     else:
         v, om = vfull, wfull
         kept_v, kept_w = (0, 1, 2), (0, 1, 2)
+    return _Coordinates(vfull, wfull, eta, etad, v, om, kept_v, kept_w)
 
+
+@dataclass(frozen=True)
+class _MassDistribution:
+    """The eta-dependent inertia of T (2.18) and the strain energy U (2.27)."""
+
+    c: sp.Matrix         # first moment c(eta)
+    S_eff: sp.Matrix     # dc/deta
+    J1eta: sp.Matrix     # sum_i J1_i eta_i
+    J: sp.Matrix         # inertia tensor J(eta)
+    Gam: sp.Matrix       # Gamma(eta), 3 x n
+    Me: sp.Matrix        # modal mass (eta-dependent with fourth-order terms)
+    U: sp.Expr
+    hi: dict | None      # the fourth-order pieces (_fourth_order_terms), or None
+
+
+def _mass_distribution(inv: SymbolicInvariants, eta: sp.Matrix, n: int) -> _MassDistribution:
+    """c, dc/deta, J, Gamma, Me and U as functions of eta, through the orders the invariants have."""
     c = inv.c0 + inv.S * eta
     S_eff = inv.S
     if inv.S2 is not None:  # second-order shapes: c gains S2 terms, and dc/dt = S_eff(eta) etadot
@@ -217,17 +287,18 @@ def derive(structure: Structure) -> BodyEquations:
         Gam += hi["Gam"]
         Me = Me + hi["Me"]
         U += hi["U"]
+    return _MassDistribution(c, S_eff, J1eta, J, Gam, Me, U, hi)
 
-    P = inv.m * v + _cross(om, c) + S_eff * etad
-    H = _cross(c, v) + J * om + Gam * etad
-    p_eta = S_eff.T * v + Gam.T * om + Me * etad
-    T = (v.dot(P) + om.dot(H) + etad.dot(p_eta)) / 2  # T = 1/2 w . dT/dw, T quadratic in w
 
-    w_syms = [vfull[a] for a in kept_v] + [wfull[a] for a in kept_w] + list(etad)
-    mom = sp.Matrix([P[a] for a in kept_v] + [H[a] for a in kept_w] + list(p_eta))
-    M = mom.jacobian(w_syms)
-    eta_rate = mom.jacobian(list(eta)) * etad if n else sp.zeros(len(w_syms), 1)
+def _forcing(structure: Structure, inv: SymbolicInvariants, x: _Coordinates, k: _MassDistribution, P, H, T,
+             eta_rate) -> tuple:
+    """The load symbols of the kept rows and the right-hand side f of ``M wdot = f``.
 
+    Translation F - omega x P, rotation tau - omega x H - v x P (the transport terms are left out when
+    ``gyroscopic`` is dropped), modes Q - K eta + dT/deta (- dU4/deta), all minus the eta-rate terms.
+    """
+    r = dict(real=True)
+    n, eta, v, om = len(x.eta), x.eta, x.v, x.om
     F = sp.Matrix(sp.symbols("F_x F_y F_z", **r))
     tau = sp.Matrix(sp.symbols("tau_x tau_y tau_z", **r))
     Q = sp.Matrix(n, 1, [sp.Symbol(f"Q_{i+1}", **r) for i in range(n)])
@@ -237,28 +308,23 @@ def derive(structure: Structure) -> BodyEquations:
     else:
         ft = F - _cross(om, P)
         fr = tau - _cross(om, H) - _cross(v, P)
-    dTdeta = sp.Matrix([sp.diff(_energy_for_modal_rows(structure, inv, v, om, etad, eta, c, S_eff, J1eta, Gam, T,
-                                                       hi, Me), e) for e in eta])
+    dTdeta = sp.Matrix([sp.diff(_energy_for_modal_rows(structure, inv, v, om, x.etad, eta, k.c, k.S_eff, k.J1eta,
+                                                       k.Gam, T, k.hi, k.Me), e) for e in eta])
     fe = Q - inv.K * eta + dTdeta if n else sp.zeros(0, 1)
-    if hi is not None:
-        fe -= sp.Matrix([sp.diff(hi["U"], e) for e in eta])
-    f = sp.Matrix([ft[a] for a in kept_v] + [fr[a] for a in kept_w] + list(fe)) - eta_rate
-    loads = tuple([F[a] for a in kept_v] + [tau[a] for a in kept_w] + list(Q))
+    if k.hi is not None:
+        fe -= sp.Matrix([sp.diff(k.hi["U"], e) for e in eta])
+    f = sp.Matrix([ft[a] for a in x.kept_v] + [fr[a] for a in x.kept_w] + list(fe)) - eta_rate
+    loads = tuple([F[a] for a in x.kept_v] + [tau[a] for a in x.kept_w] + list(Q))
+    return loads, f
 
+
+def _tisserand_constraint(structure: Structure, Gam: sp.Matrix, x: _Coordinates) -> tuple:
+    """Tisserand's h = (Gamma etadot) on the constraint axes, dh/detadot and (dh/deta) etadot (empty without)."""
     ax = structure.constraint_axes
-    if ax:
-        h = sp.Matrix([(Gam * etad)[a] for a in ax])
-        Bh = h.jacobian(list(etad))
-        bias = h.jacobian(list(eta)) * etad
-    else:
-        h, Bh, bias = sp.zeros(0, 1), sp.zeros(0, n), sp.zeros(0, 1)
-
-    if structure.pruned:
-        M, f = prune_terms(M, f, structure.pruned)
-    eqs = BodyEquations(structure, tuple(w_syms), tuple(eta), vfull, wfull, etad, loads, M, f, T, U, P, H,
-                        h, Bh, bias, inv, c, S_eff)
-    object.__setattr__(eqs, "counts", count_operations(eqs))
-    return eqs
+    if not ax:
+        return sp.zeros(0, 1), sp.zeros(0, len(x.eta)), sp.zeros(0, 1)
+    h = sp.Matrix([(Gam * x.etad)[a] for a in ax])
+    return h, h.jacobian(list(x.etad)), h.jacobian(list(x.eta)) * x.etad
 
 
 def _energy_for_modal_rows(structure, inv, v, om, etad, eta, c, S_eff, J1eta, Gam, T, hi=None, Me=None):

@@ -84,12 +84,12 @@ def export_fmu(scene: Scene, out: Path, cache: Path | None = None, progress=None
     lay = model.layout
     if not lay.x:
         raise BuildError("symflex fmu: the scene has no states (everything is prescribed); nothing to integrate")
-    name = b.manifest["name"]
+    name = b.manifest.name
     p = parameter_vector(prep, lay)
     x0 = consistent_x0(prep, model, p)
     sim = scene.simulation
     h_max = sim.t_end / max(sim.n_output - 1, 1) / sim.rk_steps
-    guid = "{" + hashlib.sha256("|".join([b.manifest["digest"], *map(_num, p), *map(_num, x0), _num(h_max)])
+    guid = "{" + hashlib.sha256("|".join([b.manifest.digest, *map(_num, p), *map(_num, x0), _num(h_max)])
                                 .encode()).hexdigest()[:32] + "}"
     xml = model_description(name, scene, lay, p, x0, h_max, guid)
     csrc = _env().get_template("fmu.c.j2").render(
@@ -101,7 +101,7 @@ def export_fmu(scene: Scene, out: Path, cache: Path | None = None, progress=None
     plat = _platform()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    sources = [f for f in b.manifest["files"] if f.endswith((".c", ".h"))]
+    sources = [f for f in b.manifest.files if f.endswith((".c", ".h"))]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for f in sources:
@@ -109,7 +109,7 @@ def export_fmu(scene: Scene, out: Path, cache: Path | None = None, progress=None
         (tmp / f"{name}_fmu.c").write_text(csrc)
         lib = tmp / f"{name}.so"
         say(f"compiling the FMU binary ({plat})")
-        cmd = [cc, *CFLAGS, b.manifest.get("opt_level_used", "-O2"), "-fPIC", "-shared", "-I", str(tmp),
+        cmd = [cc, *CFLAGS, b.manifest.opt_level_used or "-O2", "-fPIC", "-shared", "-I", str(tmp),
                str(tmp / f"{name}_fmu.c"), str(tmp / f"{name}.c"), str(tmp / f"{name}_model.c"), "-o", str(lib), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:

@@ -32,12 +32,11 @@ from .bodies.base import ModalBody
 from .frames import transform_body
 from .invariants import Invariants, compute_invariants
 from .layout import Structure, numeric_entries, zero_pattern
+from .manifest import Manifest
 from .scene import Scene
 from .validate import SceneError
 
 log = logging.getLogger(__name__)
-
-_CODE_MODULES = ("equations.py", "layout.py", "lower.py", "model.py", "assembly.py", "codegen.py", "frames.py")
 
 
 @dataclass(frozen=True)
@@ -48,12 +47,16 @@ class Prepared:
     parts: tuple            # one BodyPart per body, in scene order
     digest: str
     timings: dict = field(default_factory=dict)
-    effects: object = None  # EffectReport of a one-body scene (symflex.effects); None for jointed scenes
-    body_effects: dict | None = None   # jointed scenes with an effects list: body name -> EffectReport
+    body_effects: dict = field(default_factory=dict)   # body name -> EffectReport (symflex.effects)
 
     @property
     def model_name(self) -> str:
         return self.scene.name
+
+    @property
+    def effects(self):
+        """The effect report of a one-body scene's body (None with several bodies: see ``body_effects``)."""
+        return self.body_effects.get(self.parts[0].spec.name) if len(self.parts) == 1 else None
 
     # the first (for one-body scenes: the only) body
     @property
@@ -94,44 +97,21 @@ def _check_planar(body: ModalBody, scene: Scene) -> None:
                          "(for a beam, use planes: [y])")
 
 
-def _check_points(body: ModalBody, scene: Scene) -> None:
-    for o in scene.outputs:
-        for pt in ([o.point] if o.point else []) + list(o.points):
-            if pt not in body.points:
-                raise SceneError(f"outputs.{o.name}: unknown point {pt!r}; the body has "
-                                 f"{', '.join(sorted(body.points)) or 'no named points'}")
-    for i, ld in enumerate(scene.loads):
-        if ld.point and ld.point not in body.points:
-            raise SceneError(f"loads[{i}].point: unknown point {ld.point!r}; the body has "
-                             f"{', '.join(sorted(body.points))}")
-
-
-def _check_mode_counts(scene: Scene, n: int) -> None:
-    for key in ("modes", "mode_rates"):
-        vals = getattr(scene.initial, key)
-        if len(vals) > n:
-            raise SceneError(f"initial.{key}: the body has {n} modes, got {len(vals)} values")
-    for o in scene.outputs:
-        if o.kind == "modal" and o.mode > n:
-            raise SceneError(f"outputs.{o.name}.mode: the body has {n} modes, got {o.mode}")
-
-
 def content_digest(scene: Scene, structures, opt_level: str | None = None) -> str:
     """Hash of everything that shapes the generated code."""
     import casadi as ca
 
+    from .cache import code_digest
     from .codegen import template_digest
-    from .assembly import points_needed
-    from .model import model_kind, point_names
-    here = Path(__file__).parent
-    code = hashlib.sha256(b"".join((here / m).read_bytes() for m in _CODE_MODULES)).hexdigest()
+    from .system import joints, points_needed
+    code = code_digest()   # every code-shaping module and template (symflex.cache)
     key = {
         "symflex": __version__, "casadi": ca.__version__, "templates": template_digest(), "code": code,
-        "structure": [st.key() for st in structures], "kind": model_kind(scene), "motion": repr(scene.motion),
+        "structure": [st.key() for st in structures], "joints": repr(joints(scene)), "motion": repr(scene.motion),
         "bodies": [repr((b.name, b.joint, b.damped)) for b in scene.bodies],
         "loads": repr(scene.loads), "outputs": repr(scene.outputs), "parameters": list(scene.parameters),
         "gravity": bool(any(scene.gravity)), "damping": scene.body.damped,
-        "points": repr(points_needed(scene)) if scene.jointed else point_names(scene),
+        "points": repr(points_needed(scene)), "planar": scene.planar,
         "opt": opt_level or scene.opt_level, "name": scene.name, "jacobian": scene.jacobian,
         "loops": repr(scene.loops), "assembly": scene.assembly,
     }
@@ -161,9 +141,9 @@ def _basis(body: ModalBody, frame: str, axes, path: str):
     return body_t, caxes, inv
 
 
-def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
-    """One body's numeric stage; with ``resolve_effects`` (one-body scenes) also the effect decisions,
-    applied to the body and its invariants. Returns (part, effect report or None)."""
+def _prepare_body(scene: Scene, index: int):
+    """One body's numeric stage with its effect decisions applied to the body and its invariants.
+    Returns (part, effect report)."""
     from . import effects as fx
     from .effect_rules import resolve
     spec = scene.bodies[index]
@@ -172,90 +152,105 @@ def _prepare_body(scene: Scene, index: int, resolve_effects: bool = False):
     if scene.planar:
         _check_planar(body, scene)
     axes = (2,) if scene.planar else (0, 1, 2)
-    if scene.jointed and spec.frame != "attached" and spec.joint is not None and spec.joint.type != "free" \
+    if spec.frame != "attached" and spec.joint is not None and spec.joint.type != "free" \
             and "root" not in body.points:
         raise SceneError(f"{path}.frame: a body on a {spec.joint.type} joint in frame {spec.frame} hangs on its "
                          f"joint by its material point 'root' (the frame's origin is elsewhere), and this "
                          f"{spec.source_type} body has none: use frame: attached, or a beam (its root is x = 0)")
     body_t, caxes, inv = _basis(body, spec.frame, axes, path)
-    report, drop = None, frozenset()
-    if resolve_effects:
-        inv_lin = compute_invariants(body_t.without_stiffening()) if inv.second_order else inv
-        report = resolve(scene, spec, body, inv, inv_lin)
-        if report.dropped_modes:
-            keep = [i for i in range(body.n_modes) if i not in report.dropped_modes]
-            body_t, caxes, inv = _basis(fx.select_modes(body, keep), spec.frame, axes, path)
-        if inv.second_order:
-            inv_lin = compute_invariants(body_t.without_stiffening())
-            if report.off("geometric_stiffening"):
-                body_t, inv = body_t.without_stiffening(), inv_lin
-            elif report.off("inertia_variation"):       # J2 holds the geometric part only
-                inv = replace(inv, J2=inv.J2 - inv_lin.J2)
-            elif report.off("centrifugal_softening"):   # J2 linear, J2g geometric (Structure.j2_split)
-                inv = replace(inv, J2=inv_lin.J2, J2g=inv.J2 - inv_lin.J2)
-        drop = report.equation_drop
+    inv_lin = compute_invariants(body_t.without_stiffening()) if inv.second_order else inv
+    report = resolve(scene, spec, body, inv, inv_lin)
+    if report.dropped_modes:
+        keep = [i for i in range(body.n_modes) if i not in report.dropped_modes]
+        body_t, caxes, inv = _basis(fx.select_modes(body, keep), spec.frame, axes, path)
+    if inv.second_order:
+        inv_lin = compute_invariants(body_t.without_stiffening())
+        if report.off("geometric_stiffening"):
+            body_t, inv = body_t.without_stiffening(), inv_lin
+        elif report.off("inertia_variation"):       # J2 holds the geometric part only
+            inv = replace(inv, J2=inv.J2 - inv_lin.J2)
+        elif report.off("centrifugal_softening"):   # J2 linear, J2g geometric (Structure.j2_split)
+            inv = replace(inv, J2=inv_lin.J2, J2g=inv.J2 - inv_lin.J2)
     structure = Structure(inv.n_modes, spec.frame, scene.planar, zero_pattern(inv), tuple(caxes),
-                          inv.second_order, drop=drop, fourth_order=inv.fourth_order)
-    damping = None
-    if spec.damped and inv.n_modes:
-        from .model import modal_damping
-        alpha, beta = spec.rayleigh
-        damping = alpha * inv.Me + beta * inv.K
-        if spec.damping_ratio > 0:
-            damping = damping + modal_damping(inv.Me, inv.K, spec.damping_ratio)
-    return BodyPart(spec, body_t, inv, structure, numeric_entries(inv), damping), report
+                          inv.second_order, drop=report.equation_drop, fourth_order=inv.fourth_order)
+    return BodyPart(spec, body_t, inv, structure, numeric_entries(inv), _damping(spec, inv)), report
+
+
+def _damping(spec, inv):
+    """A damped body's modal damping matrix: Rayleigh (alpha Me + beta K) plus a modal ratio."""
+    if not (spec.damped and inv.n_modes):
+        return None
+    from .model import modal_damping
+    alpha, beta = spec.rayleigh
+    damping = alpha * inv.Me + beta * inv.K
+    if spec.damping_ratio > 0:
+        damping = damping + modal_damping(inv.Me, inv.K, spec.damping_ratio)
+    return damping
 
 
 def prepare(scene: Scene) -> Prepared:
-    """Build the bodies, change to each frame's basis, compute invariants and structures."""
+    """Build the bodies, change to each frame's basis, decide the effects, compute invariants and
+    structures; the model is built from the effective scene (dropped forcing effects and modes
+    taken out)."""
+    from .effects import effective_scene
     tic = time.perf_counter()
-    report, body_reports = None, None
-    if scene.jointed:
-        lists = scene.effects.mode == "list"
-        done = [_prepare_body(scene, i, resolve_effects=lists) for i in range(len(scene.bodies))]
-        parts = tuple(pt for pt, _ in done)
-        if lists:
-            from .effects import effective_jointed_scene
-            reps = [rep for _, rep in done]
-            n_src = [pt.invariants.n_modes + len(rep.dropped_modes) for pt, rep in done]
-            scene = effective_jointed_scene(scene, reps, n_src)
-            parts = tuple(replace(pt, spec=b, damping=pt.damping if b.damped else None)
-                          for pt, b in zip(parts, scene.bodies))
-            body_reports = {b.name: rep for b, rep in zip(scene.bodies, reps)}
-    else:
-        from .effects import effective_scene
-        part, report = _prepare_body(scene, 0, resolve_effects=True)
-        n_source = part.invariants.n_modes + len(report.dropped_modes) - len(part.structure.constraint_axes)
-        eff = effective_scene(scene, report, n_source)
-        if eff is not scene:   # gravity, damping or modes dropped: the model is built from the effective scene
-            scene = eff
-            part = replace(part, spec=scene.body, damping=part.damping if scene.body.damped else None)
-        parts = (part,)
-    part = parts[0]
-    if scene.jointed:
-        _check_jointed(scene, parts)
-    else:
-        _check_points(part.body, scene)
-        _check_mode_counts(scene, part.invariants.n_modes - len(part.structure.constraint_axes))
-        if not scene.planar and scene.motion.kind == "free":
-            ev = np.linalg.eigvalsh(part.invariants.J0)
-            if ev.min() <= 1e-10 * ev.max():
-                raise SceneError("bodies[0]: the rigid inertia J0 is singular (a body on a line has no inertia "
-                                 "about its axis), so the 3-D mass matrix is singular; use planar: true, or give "
-                                 "the body rotary inertia (a beam has it by default)")
+    done = [_prepare_body(scene, i) for i in range(len(scene.bodies))]
+    reports = [rep for _, rep in done]
+    n_src = [pt.invariants.n_modes + len(rep.dropped_modes) - len(pt.structure.constraint_axes) for pt, rep in done]
+    scene = effective_scene(scene, reports, n_src)
+    parts = tuple(replace(pt, spec=b, damping=pt.damping if b.damped else None)
+                  for (pt, _), b in zip(done, scene.bodies))
+    _check_tree(scene, parts)
     digest = content_digest(scene, [pt.structure for pt in parts])
-    return Prepared(scene, parts, digest, {"prepare_s": time.perf_counter() - tic}, report, body_reports)
+    return Prepared(scene, parts, digest, {"prepare_s": time.perf_counter() - tic},
+                    {b.name: rep for b, rep in zip(scene.bodies, reports)})
 
 
-def _check_jointed(scene: Scene, parts) -> None:
+def _check_tree(scene: Scene, parts) -> None:
+    """Points, joints, loops and mode counts that the bodies must have."""
     by = {pt.spec.name: pt for pt in parts}
+    _check_joints(scene, parts, by)
+    for o in scene.outputs:
+        for ptn in ([o.point] if o.point else []) + list(o.points):
+            if ptn not in by[o.body].body.points:
+                raise SceneError(f"outputs.{o.name}: unknown point {ptn!r} of body {o.body}; it has "
+                                 f"{', '.join(sorted(by[o.body].body.points)) or 'no named points'}")
+        if o.kind == "modal" and o.mode > _elastic_modes(by[o.body]):
+            raise SceneError(f"outputs.{o.name}.mode: the body has {_elastic_modes(by[o.body])} modes, got {o.mode}")
+    for i, ld in enumerate(scene.loads):
+        if ld.point and ld.point not in by[ld.body].body.points:
+            raise SceneError(f"loads[{i}].point: unknown point {ld.point!r} of body {ld.body}; it has "
+                             f"{', '.join(sorted(by[ld.body].body.points))}")
+    if scene.jointed and (scene.initial.modes or scene.initial.mode_rates):
+        raise SceneError("initial.modes: for jointed bodies give initial_modes / initial_mode_rates per body")
+    if not scene.jointed:
+        n = _elastic_modes(parts[0])
+        for key in ("modes", "mode_rates"):
+            vals = getattr(scene.initial, key)
+            if len(vals) > n:
+                raise SceneError(f"initial.{key}: the body has {n} modes, got {len(vals)} values")
     for i, pt in enumerate(parts):
         j = pt.spec.joint
+        if not scene.planar and j is None and scene.motion.kind == "free":   # a one-body scene's free root
+            ev = np.linalg.eigvalsh(pt.invariants.J0)
+            if ev.min() <= 1e-10 * ev.max():
+                raise SceneError(f"bodies[{i}]: the rigid inertia J0 is singular (a body on a line has no inertia "
+                                 "about its axis), so the 3-D mass matrix is singular; use planar: true, or give "
+                                 "the body rotary inertia (a beam has it by default)")
+
+
+def _elastic_modes(part) -> int:
+    return part.invariants.n_modes - len(part.structure.constraint_axes)
+
+
+def _check_joints(scene: Scene, parts, by) -> None:
+    for i, pt in enumerate(parts):
+        j = pt.spec.joint
+        if j is None:
+            continue
         if j.parent != "ground" and j.at not in by[j.parent].body.points:
             raise SceneError(f"bodies[{i}].joint.at: unknown point {j.at!r} of body {j.parent}; it has "
                              f"{', '.join(sorted(by[j.parent].body.points))}")
-        if scene.planar and j.type == "free":
-            raise SceneError(f"bodies[{i}].joint.type: a free root joint needs a 3-D scene (planar: false)")
         if scene.planar and j.type == "revolute" and abs(j.axis[2]) != 1.0:
             raise SceneError(f"bodies[{i}].joint.axis: a planar scene turns about z, got {list(j.axis)}")
         if scene.planar and j.type == "spherical":
@@ -267,30 +262,14 @@ def _check_jointed(scene: Scene, parts) -> None:
             if body != "ground" and point not in by[body].body.points:
                 raise SceneError(f"loops[{i}].{key}.point: unknown point {point!r} of body {body}; it has "
                                  f"{', '.join(sorted(by[body].body.points))}")
-    for o in scene.outputs:
-        for ptn in ([o.point] if o.point else []) + list(o.points):
-            if ptn not in by[o.body].body.points:
-                raise SceneError(f"outputs.{o.name}: unknown point {ptn!r} of body {o.body}")
-    for i, ld in enumerate(scene.loads):
-        if ld.point and ld.point not in by[ld.body].body.points:
-            raise SceneError(f"loads[{i}].point: unknown point {ld.point!r} of body {ld.body}")
-    if scene.initial.modes or scene.initial.mode_rates:
-        raise SceneError("initial.modes: for jointed bodies give initial_modes / initial_mode_rates per body")
 
 
 def parameter_vector(prep: Prepared, layout) -> np.ndarray:
-    """The numeric parameter vector; in jointed scenes body entries are prefixed ``<body>.``."""
-    from .model import parameter_value, parameter_values
-    if not prep.scene.jointed:
-        return parameter_values(layout, prep.entries, prep.body, prep.scene, prep.damping)
-    by = {pt.spec.name: pt for pt in prep.parts}
-    vals = []
-    for nm in layout.p:
-        head, _, rest = nm.partition(".")
-        pt = by.get(head)
-        vals.append(parameter_value(rest, pt.entries, pt.body, prep.scene, pt.damping) if pt else
-                    parameter_value(nm, {}, None, prep.scene, None))
-    return np.array(vals, dtype=float)
+    """The numeric parameter vector in the layout's order, from its typed entries."""
+    from .params import parameter_values
+    if layout.params is None:
+        raise ValueError("the build's manifest has no typed parameter layout (p_entries): rebuild it")
+    return parameter_values(layout.params, {pt.spec.name: pt for pt in prep.parts}, prep.scene)
 
 
 @dataclass(frozen=True)
@@ -299,17 +278,14 @@ class Build:
 
     directory: Path
     library: Path
-    manifest: dict
+    manifest: Manifest     # with the library's size and SHA-256
     reused: bool
     timings: dict
 
 
-def derive(prep: Prepared):
-    """The sympy equations: of the body, or for jointed scenes a dict structure -> equations
-    (bodies of the same structure share one derivation)."""
+def derive(prep: Prepared) -> dict:
+    """The sympy equations per body structure (bodies of one structure share one derivation)."""
     from .equations import derive as _derive
-    if not prep.scene.jointed:
-        return _derive(prep.structure)
     out = {}
     for pt in prep.parts:
         if pt.structure not in out:
@@ -317,55 +293,76 @@ def derive(prep: Prepared):
     return out
 
 
+def describe_bodies(prep: Prepared) -> str:
+    """One line about every body: name, frame, modes (for progress lines)."""
+    return "; ".join(f"{pt.spec.name}: {pt.structure.frame} frame, {pt.structure.n_modes} modes" for pt in prep.parts)
+
+
+def equation_counts(prep: Prepared, eqs: dict) -> dict:
+    """Operation counts of the sympy equations: per body, and the system total."""
+    per = {pt.spec.name: dict(eqs[pt.structure].counts) for pt in prep.parts}
+    total = {}
+    for c in per.values():
+        for k, v in c.items():
+            total[k] = total.get(k, 0) + v
+    return {"bodies": per, "total": total, **total}
+
+
+def lower(prep: Prepared, eqs: dict, probe=None, explicit: str = "auto"):
+    """The CasADi model of the scene's tree of bodies (:func:`symflex.system.build_system`)."""
+    from .system import build_system, system_bodies
+    return build_system(prep.model_name, prep.scene, system_bodies(prep.scene, prep.parts, eqs), probe, explicit)
+
+
 def generate(prep: Prepared, directory: Path, progress=None, eqs=None):
-    """Derive, lower and write the C project; returns (bundle, equations, timings)."""
+    """Derive, lower and write the C project; returns (bundle, equations per structure, timings)."""
     from .codegen import generate as _generate
-    from .model import build_model
     say = progress or (lambda msg: None)
     timings = {}
     tic = time.perf_counter()
     if eqs is None:
-        say(f"deriving equations ({prep.structure.frame} frame, {prep.structure.n_modes} modes) with sympy")
+        say(f"deriving equations with sympy ({describe_bodies(prep)})")
         eqs = derive(prep)
     timings["derive_s"] = time.perf_counter() - tic
     tic = time.perf_counter()
     say("lowering to CasADi")
-    if prep.scene.jointed:
-        from .assembly import BodyModel, build_multibody
-        bms = [BodyModel(pt.spec, pt.body, eqs[pt.structure]) for pt in prep.parts]
-        model = build_multibody(prep.model_name, prep.scene, bms)
-        eqs = eqs[prep.structure]
-    else:
-        model = build_model(prep.model_name, eqs, prep.scene)
+    model = lower(prep, eqs)
     timings["lower_s"] = time.perf_counter() - tic
     tic = time.perf_counter()
     say(f"generating C into {directory}")
     import casadi as ca
     manifest = {"digest": prep.digest, "symflex": __version__, "casadi": ca.__version__,
-                "structure": prep.structure.key(),
-                "opt_level": prep.scene.opt_level, "counts": eqs.counts, "scene": prep.scene.name}
-    manifest["jacobians"] = "symbolic" if "jac_dae" in model.functions else "finite_difference"
+                "structure": prep.structure.key(), "structures": {pt.spec.name: pt.structure.key() for pt in prep.parts},
+                "opt_level": prep.scene.opt_level, "counts": equation_counts(prep, eqs), "scene": prep.scene.name}
+    jacs = [k for k in ("dae", "ode") if f"jac_{k}" in model.functions]
+    manifest["jacobians"] = "symbolic" if len(jacs) == 2 else "finite_difference" if not jacs else "symbolic: " + ", ".join(jacs)
     bundle = _generate(model, directory, manifest)
     timings["generate_s"] = time.perf_counter() - tic
     return bundle, eqs, timings
 
 
 def build(prep: Prepared, cache: Path | None = None, progress=None) -> Build:
-    """The compiled library for ``prep``, reused from the cache when the hash matches."""
-    from .codegen import compile_bundle
+    """The compiled library for ``prep``, reused from the cache when the hash matches.
+
+    A cached directory is reused only if its ``manifest.json`` parses, carries ``prep.digest`` and the
+    library has the size and SHA-256 recorded there (``symflex.cache.reusable_manifest``); otherwise
+    (first build, truncated or corrupted library, bad manifest) it is rebuilt, the reason logged.
+    After compiling, the library's size and hash go into ``manifest.json``, written atomically.
+    """
+    from .cache import reusable_manifest
+    from .codegen import compile_bundle, write_atomic
     say = progress or (lambda msg: None)
     cache = Path(cache) if cache else cache_root()
     d = cache / f"{prep.model_name}-{prep.digest[:16]}"
-    lib = d / f"lib{prep.model_name}.so"
-    mf = d / "manifest.json"
-    if lib.is_file() and mf.is_file():
-        manifest = json.loads(mf.read_text())
-        if manifest.get("digest") == prep.digest:
-            say(f"reusing build {d}")
-            return Build(d, lib, manifest, True, {})
+    manifest = reusable_manifest(d, prep.digest)
+    if manifest is not None:
+        say(f"reusing build {d}")
+        return Build(d, d / manifest.library_file, manifest, True, {})
     bundle, _, timings = generate(prep, d, progress)
     tic = time.perf_counter()
-    say(f"compiling ({bundle.manifest['opt_level_used']}, {bundle.manifest['c_bytes'] / 1024:.0f} kB of C)")
+    say(f"compiling ({bundle.manifest.opt_level_used}, {bundle.manifest.c_bytes / 1024:.0f} kB of C)")
     compile_bundle(bundle, prep.scene.opt_level)
     timings["compile_s"] = time.perf_counter() - tic
-    return Build(d, bundle.library, bundle.manifest, False, timings)
+    manifest = bundle.manifest.with_library(bundle.library)
+    write_atomic(d / "manifest.json", manifest.to_json())
+    return Build(d, bundle.library, manifest, False, timings)

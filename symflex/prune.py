@@ -64,15 +64,14 @@ def term_values(prep: Prepared, eqs, terms, result, model) -> tuple[np.ndarray, 
     """Contributions of ``terms`` along ``result``: an array (entries, samples) and, per entry,
     (term index, row). Mass-matrix terms off the diagonal give two entries (rows i and j)."""
 
-    from .model import build_model
-    from .pipeline import parameter_vector
+    from .pipeline import lower, parameter_vector
     entries = []
     for k, tm in enumerate(terms):
         entries.append((k, tm.row))
         if tm.col is not None and tm.col != tm.row:
             entries.append((k, tm.col))
 
-    def probe(low, t, x, p, acc, wdot):
+    def probe(low, wdot):
         vals = []
         for k, row in entries:
             tm = terms[k]
@@ -80,9 +79,9 @@ def term_values(prep: Prepared, eqs, terms, result, model) -> tuple[np.ndarray, 
             if tm.col is not None:
                 v = v * wdot[tm.col if row == tm.row else tm.row]
             vals.append(v)
-        return ca.Function("terms", [t, x, p, acc], [ca.vertcat(*vals)])
+        return ca.vertcat(*vals)
 
-    fn = build_model(prep.model_name, eqs, prep.scene, probe=probe).functions["terms"]
+    fn = lower(prep, {prep.structure: eqs}, probe={prep.parts[0].spec.name: probe}).functions["terms"]
     p = parameter_vector(prep, model.layout)
     N = len(result.t)
     nw = model.layout.n_w
@@ -157,10 +156,10 @@ def c_time_per_evaluation(b, samples, p, seconds: float = 0.2, key: str = "dae")
     cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
     if not cc:
         return None
-    name = b.manifest["name"]
-    fn = next(f for f in b.manifest["functions"] if f["key"] == key)
-    ins = [i for i in fn["inputs"] if i["size"]]
-    outs = [o for o in fn["outputs"] if o["size"]]
+    name = b.manifest.name
+    fn = b.manifest.function(key)
+    ins = [i for i in fn.inputs if i.size]
+    outs = [o for o in fn.outputs if o.size]
     t, X, Z = samples
     S = min(len(t), 64)
     idx = np.linspace(0, len(t) - 1, S).astype(int)
@@ -171,9 +170,9 @@ def c_time_per_evaluation(b, samples, p, seconds: float = 0.2, key: str = "dae")
             "{" + ",".join(repr(float(v)) for v in row) + "}" for row in a) + "};\n"
     src = ["#define _POSIX_C_SOURCE 199309L\n#include <stdio.h>\n#include <time.h>\n",
            f'#include "{name}_model.h"\n']
-    src += [arr(i["name"], cols[i["name"]]) for i in ins]
-    src += [f"static double {o['name']}_o[{o['size']}];\n" for o in outs]
-    call = f"{name}_eval_{key}(" + ", ".join([f"{i['name']}_s[k % {S}]" for i in ins] + [f"{o['name']}_o" for o in outs]) + ")"
+    src += [arr(i.name, cols[i.name]) for i in ins]
+    src += [f"static double {o.name}_o[{o.size}];\n" for o in outs]
+    call = f"{name}_eval_{key}(" + ", ".join([f"{i.name}_s[k % {S}]" for i in ins] + [f"{o.name}_o" for o in outs]) + ")"
     src.append(
         "static double now(void) { struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); "
         "return ts.tv_sec + 1e-9 * ts.tv_nsec; }\n"
@@ -187,7 +186,7 @@ def c_time_per_evaluation(b, samples, p, seconds: float = 0.2, key: str = "dae")
     with tempfile.TemporaryDirectory() as tmp:
         drv, exe = Path(tmp) / "timing.c", Path(tmp) / "timing"
         drv.write_text("".join(src))
-        cmd = [cc, *CFLAGS, b.manifest.get("opt_level_used", "-O2"), "-I", str(d), str(drv), str(d / f"{name}.c"),
+        cmd = [cc, *CFLAGS, b.manifest.opt_level_used or "-O2", "-I", str(d), str(drv), str(d / f"{name}.c"),
                str(d / f"{name}_model.c"), "-o", str(exe), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
@@ -200,7 +199,7 @@ def c_time_per_evaluation(b, samples, p, seconds: float = 0.2, key: str = "dae")
 
 
 def _instructions(b) -> int:
-    return next(int(f["instructions"]) for f in b.manifest["functions"] if f["key"] == "dae")
+    return b.manifest.function("dae").instructions
 
 
 def prune_scene(scene: Scene, tol: float = 1e-3, out: Path | None = None, cache: Path | None = None,
@@ -219,7 +218,7 @@ def prune_scene(scene: Scene, tol: float = 1e-3, out: Path | None = None, cache:
     full = simulate_scene(prep, b)
     model = load_model(b)
     say("deriving and measuring every term along the motion")
-    eqs = derive(prep)
+    eqs = derive(prep)[prep.structure]
     terms = equation_terms(eqs)
     V, entries = term_values(prep, eqs, terms, full, model)
     keys, rel = choose(terms, V, entries, tol)
@@ -227,7 +226,7 @@ def prune_scene(scene: Scene, tol: float = 1e-3, out: Path | None = None, cache:
     say(f"dropping {len(keys)} of {len(terms)} terms; building the pruned model")
     b2 = build(prep2, cache, say)
     pruned = simulate_scene(prep2, b2)
-    eqs2 = derive(prep2)
+    eqs2 = derive(prep2)[prep2.structure]
 
     say("the perturbed scene")
     sc_p = perturbed(prep.scene, full)          # initial conditions are not in the hash: the builds serve

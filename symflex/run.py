@@ -13,10 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from .codegen import write_atomic
-from .model import Layout, initial_state
+from .initial import consistent_x0 as _consistent, initial_state
+from .model import Layout
 from .pipeline import Build, Prepared, build, parameter_vector, prepare
 from .scene import Scene
-from .simulate import LoadedModel, Options, SimulationResult, integrate, project_constraint
+from .simulate import LoadedModel, Options, SimulationResult, integrate
 
 log = logging.getLogger(__name__)
 
@@ -36,31 +37,29 @@ _LOADED: dict = {}
 def load_model(b: Build) -> LoadedModel:
     """The compiled model of a build, loaded once per library and digest in a process (its loaded
     functions and integration loops are reused by later simulations)."""
-    key = (str(b.library), b.manifest.get("digest"))
+    key = (str(b.library), b.manifest.digest)
     if key not in _LOADED:
-        _LOADED[key] = LoadedModel(b.library, b.manifest["name"], Layout.from_dict(b.manifest["layout"]),
-                                   finite_differences=b.manifest.get("jacobians") == "finite_difference")
+        _LOADED[key] = LoadedModel(b.library, b.manifest.name, b.manifest.layout,
+                                   finite_differences=finite_difference_keys(b.manifest))
     return _LOADED[key]
+
+
+def finite_difference_keys(manifest) -> frozenset:
+    """The integrators' functions whose Jacobians the library does not hold (differentiated by finite
+    differences when loaded)."""
+    have = {row.key for row in manifest.functions}
+    return frozenset(k for k in ("dae", "ode") if f"jac_{k}" not in have)
 
 
 def initial_x(scene: Scene, layout: Layout) -> np.ndarray:
     """The scene's initial state in the model's state layout."""
-    if layout.kind == "multibody":
-        from .assembly import initial_state_multibody
-        return initial_state_multibody(layout, scene)
-    return initial_state(layout, scene, layout.n_modes)
+    return initial_state(layout, scene)
 
 
 def consistent_x0(prep: Prepared, model: LoadedModel, p: np.ndarray) -> np.ndarray:
     """The scene's initial state, made to satisfy the model's constraints (loop closure fitted, the
     Tisserand condition projected)."""
-    x0 = initial_x(prep.scene, model.layout)
-    if model.layout.kind == "multibody":
-        from .assembly import fit_loops
-        if any(pt.spec.frame == "tisserand" for pt in prep.parts):
-            x0 = np.array(model.function("tisserand_project")(0.0, x0, p)).ravel()
-        return fit_loops(model.function("loops") if prep.scene.loops else None, model.layout, prep.scene, x0, p)
-    return project_constraint(model, x0, p)
+    return _consistent(model, prep.scene, initial_x(prep.scene, model.layout), p)
 
 
 def simulate_scene(prep: Prepared, b: Build, options: Options | None = None, x0=None) -> SimulationResult:
@@ -80,18 +79,19 @@ def run_scene(scene: Scene, out: Path | None = None, cache: Path | None = None, 
     say = progress or (lambda msg: None)
     tic = time.perf_counter()
     prep = prepare(scene)
+    for line in describe(prep):
+        say(line)
     b = build(prep, cache, say)
     say(f"integrating {scene.simulation.t_end:g} s with {scene.simulation.integrator}")
     res = simulate_scene(prep, b)
+    counts = json.loads(json.dumps(b.manifest.counts, default=dict))   # plain dicts (the manifest's are frozen)
     summary = {
-        "scene": scene.name, "frame": prep.structure.frame, "n_modes": prep.structure.n_modes,
+        "scene": scene.name, "bodies": body_summaries(prep, counts),
+        "n_bodies": len(prep.parts), "n_modes": sum(pt.structure.n_modes for pt in prep.parts),
         "build": {"directory": str(b.directory), "reused": b.reused, "digest": prep.digest},
         "timings_s": dict(prep.timings, **b.timings, integrate_s=res.stats.get("wall_time_s")),
-        "integrator": res.stats, "counts": b.manifest.get("counts", {}),
-        "effects": (prep.effects.to_dict() if prep.effects is not None else
-                    {"mode": "list", "bodies": {k: v.to_dict() for k, v in prep.body_effects.items()}}
-                    if prep.body_effects else {"mode": "all", "note": "jointed scene"}),
-        "frequencies_hz": [float(f) for f in (prep.body.frequencies_hz if prep.body.frequencies_hz is not None else [])],
+        "integrator": res.stats, "counts": counts.get("total", counts),
+        "effects": effects_summary(prep),
         "outputs": {nm: {"final": float(res.y[-1, i]), "min": float(res.y[:, i].min()), "max": float(res.y[:, i].max())}
                     for i, nm in enumerate(res.layout.y)},
     }
@@ -110,6 +110,38 @@ def run_scene(scene: Scene, out: Path | None = None, cache: Path | None = None, 
     else:
         summary["timings_s"]["total_s"] = time.perf_counter() - tic
     return RunResult(prep, b, res, summary, files)
+
+
+def body_summaries(prep: Prepared, counts: dict | None = None) -> dict:
+    """Per body: its source, joint, frame, modes, frequencies, effects and equation counts."""
+    from .system import joints
+    js = joints(prep.scene)
+    per = (counts or {}).get("bodies", {})
+    out = {}
+    for pt in prep.parts:
+        name, j = pt.spec.name, js[pt.spec.name]
+        f = pt.body.frequencies_hz
+        out[name] = {"source": pt.spec.source_type, "frame": pt.structure.frame, "n_modes": pt.structure.n_modes,
+                     "joint": j.type, "parent": j.parent,
+                     "frequencies_hz": [float(v) for v in (f if f is not None else [])],
+                     "effects": prep.body_effects[name].to_dict(), "counts": per.get(name, {})}
+    return out
+
+
+def effects_summary(prep: Prepared) -> dict:
+    """The effect decisions: the body's report in a one-body scene, per body otherwise."""
+    if prep.effects is not None:
+        return prep.effects.to_dict()
+    return {"mode": prep.scene.effects.mode, "bodies": {k: v.to_dict() for k, v in prep.body_effects.items()}}
+
+
+def describe(prep: Prepared) -> list[str]:
+    """One progress line per body: name, source, joint, frame, modes."""
+    from .system import joints
+    js = joints(prep.scene)
+    return [f"body {pt.spec.name}: {pt.spec.source_type}, {js[pt.spec.name].type} joint on "
+            f"{js[pt.spec.name].parent}, {pt.structure.frame} frame, {pt.structure.n_modes} modes"
+            for pt in prep.parts]
 
 
 def results_csv(res: SimulationResult) -> str:

@@ -57,11 +57,12 @@ class SimulationResult:
 class LoadedModel:
     """The functions of a compiled model library, loaded with ``casadi.external``."""
 
-    def __init__(self, library: str | Path, name: str, layout: Layout, finite_differences: bool = False):
+    def __init__(self, library: str | Path, name: str, layout: Layout, finite_differences=False):
         self.library = str(library)
         self.name = name
         self.layout = layout
-        self.finite_differences = finite_differences   # no jac_* in the library: derivatives by FD
+        # no jac_* in the library: derivatives by FD (True: of every function; a set: of those functions)
+        self.finite_differences = finite_differences
         self._cache: dict = {}
 
     def cached(self, key, make):
@@ -71,31 +72,12 @@ class LoadedModel:
         return self._cache[key]
 
     def function(self, key: str) -> ca.Function:
-        opts = {"enable_fd": True} if self.finite_differences else {}
+        fd = self.finite_differences
+        opts = {"enable_fd": True} if (key in fd if isinstance(fd, (set, frozenset)) else fd) else {}
         return self.cached(key, lambda: ca.external(f"{self.name}_{key}", self.library, opts))
 
     def consistent_z(self, t0: float, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
         return np.array(self.function("accel")(t0, x0, p)).ravel()
-
-
-def project_constraint(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t0: float = 0.0) -> np.ndarray:
-    """Make the Tisserand condition hold at t0 by adjusting the rotation-mode rates.
-
-    The rotation modes are the last ``n_lambda`` modal coordinates.
-    """
-    lay = model.layout
-    k = lay.n_lambda
-    if not k:
-        return x0
-    h, B = (np.array(a) for a in model.function("constraint")(t0, x0, p))
-    n = lay.n_modes
-    x = x0.copy()
-    i0 = lay.n_q + lay.n_w - n  # first etadot
-    etad = x[i0:i0 + n]
-    Bel, Brot = B[:, :n - k], B[:, n - k:]
-    etad[n - k:] = np.linalg.solve(Brot, -Bel @ etad[:n - k])
-    x[i0:i0 + n] = etad
-    return x
 
 
 def integrate(model: LoadedModel, x0: np.ndarray, p: np.ndarray, t_grid: np.ndarray,

@@ -122,7 +122,7 @@ def sweep_scene(scene: Scene, grid: dict, workers: int | None = None, scheduler:
         for n, v in pt.items():
             p[idx[n]] = v
         x0 = consistent_x0(prep, model, p)
-        jobs.append((str(b.library), b.manifest["name"], b.manifest["layout"], model.finite_differences, x0, p, t, opt))
+        jobs.append((str(b.library), b.manifest.name, b.manifest.layout.to_dict(), model.finite_differences, x0, p, t, opt))
     used = _pick_scheduler(scheduler, workers if len(jobs) > 1 else 1)
     say(f"sweep: {len(jobs)} points over {', '.join(names)} on one build ({used}, {workers} workers)")
     tic = time.perf_counter()

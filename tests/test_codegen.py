@@ -14,7 +14,7 @@ import pytest
 
 from symflex.codegen import CFLAGS
 from symflex.equations import derive
-from symflex.model import build_model
+from symflex.pipeline import lower
 from symflex.pipeline import build, generate, parameter_vector, prepare
 from symflex.run import load_model
 from symflex.scene import load_scene, parse_scene
@@ -75,7 +75,7 @@ def built(request):
     sc = _scenes()[request.param]
     prep = prepare(sc)
     eqs = derive(prep.structure)
-    model = build_model(sc.name, eqs, sc)
+    model = lower(prep, {prep.structure: eqs})
     b = build(prep)
     return sc, prep, eqs, model, b
 

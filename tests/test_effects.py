@@ -253,7 +253,7 @@ def test_the_generated_equations_hold_only_the_chosen_terms(effect, key):
     """Fewer operations in the derived equations, and the dropped invariant entries are no parameters."""
     full, off = prepare(scene(key)), prepare(scene(key, effects=(effect,)))
     assert full.digest != off.digest
-    ef, eo = derive(full), derive(off)
+    ef, eo = derive(full)[full.structure], derive(off)[off.structure]
     assert eo.counts["forcing_ops"] < ef.counts["forcing_ops"]
     names = {nm for nm, _ in eo.params}
     group = {"rigid_coupling": ("S_", "alpha_"), "inertia_variation": ("J1_", "J2_"), "coriolis_coupling": ("G_",),
@@ -273,7 +273,7 @@ def test_cli_run_prints_the_effect_decisions(tmp_path, capsys):
     from symflex.cli import main
     assert main(["run", str(EX / "spin_up_beam_slow.yaml"), "--out", str(tmp_path), "--no-plot", "-q"]) == 0
     out = capsys.readouterr().out
-    assert "effects (auto, tolerance 0.02):" in out
+    assert "effects of body beam (auto, tolerance 0.02):" in out
     assert "geometric_stiffening   dropped" in out and "rigid_coupling         kept" in out
     import json
     s = json.loads((tmp_path / "summary.json").read_text())["effects"]

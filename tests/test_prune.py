@@ -37,13 +37,13 @@ def test_pruning_the_spin_up_beam_stays_within_the_tolerance(spin_up):
 def test_the_pruned_equations_lack_the_dropped_terms_and_are_shown_in_latex(spin_up):
     r, out = spin_up
     prep = prepare(load_scene(EX / "spin_up_beam.yaml"))
-    eqs = derive(prep)
+    eqs = derive(prep)[prep.structure]
     keys = {t.key for t in equation_terms(eqs)}
     dropped = {f"{d['entry']}:{d['term']}" for d in r["dropped"]}
     assert dropped <= keys
     p2 = pruned_prepared(prep, dropped)
     assert p2.digest != prep.digest                      # the pruned terms enter the hash
-    left = {t.key for t in equation_terms(derive(p2))}
+    left = {t.key for t in equation_terms(derive(p2)[p2.structure])}
     assert not (dropped & left)
     tex = (out / "equations_pruned.tex").read_text()
     assert "(pruned, tol 0.001)" in tex and r"\mathbb{M}" in tex

@@ -1,0 +1,130 @@
+"""The build cache's trust: a hash of the code that shapes a build, and checks of cached libraries.
+
+``pipeline.build`` keys a cached directory by ``pipeline.content_digest``, which
+includes :func:`code_digest`: a SHA-256 over the source of every module of the
+package (subpackages included) except those in :data:`EXCLUDED`, and over every
+template. The rule is "everything, minus what provably cannot change the
+generated code", so that a new module, or a change to a helper such as
+``expr.py``, can never leave a stale library in the cache.
+
+A cached directory is reused only when its ``manifest.json`` parses, its digest
+is the scene's, and :func:`verify_library` holds (the library has the size and
+SHA-256 recorded after compilation); anything else is rebuilt.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from pathlib import Path
+
+from .manifest import Manifest, file_sha256
+
+log = logging.getLogger(__name__)
+
+#: Modules (paths relative to the package) left out of :func:`code_digest`: each only reads
+#: built libraries, reports on them or parses the command line; none is imported on the way
+#: from a scene to its generated C (``prepare``, ``derive``, ``lower``, ``generate``, ``compile``).
+#: What the scene-building ones (bench, prune) change about a model enters the content hash
+#: through the scene or ``Structure.key()`` (e.g. the pruned terms), not through their source.
+EXCLUDED = frozenset({
+    "bench.py",       # work-precision reports: builds variant scenes, times the libraries
+    "cli.py",         # argument parsing and printing
+    "fmu.py",         # packs a cached build into an FMU (compiled outside the cache)
+    "latex.py",       # LaTeX of the equations (a document, not the library)
+    "linearize.py",   # natural frequencies from the compiled functions
+    "prune.py",       # term selection; the pruned set is in Structure.key() and so in the hash
+    "run.py",         # loads libraries, runs simulations, writes results
+    "simulate.py",    # integrators over the compiled functions
+    "sweep.py",       # runs one build over a parameter grid
+})
+
+
+def package_dir() -> Path:
+    """The installed ``symflex`` package directory."""
+    return Path(__file__).resolve().parent
+
+
+def covered_modules(package: str | Path | None = None) -> list[str]:
+    """The modules :func:`code_digest` hashes: relative POSIX paths of every ``*.py`` under
+    ``package`` (default: this package) not in :data:`EXCLUDED`, sorted."""
+    root = Path(package) if package is not None else package_dir()
+    rels = (p.relative_to(root).as_posix() for p in root.rglob("*.py")
+            if "__pycache__" not in p.parts and not p.name.startswith("."))   # editor lock/temp files
+    return sorted(r for r in rels if r not in EXCLUDED)
+
+
+def covered_templates(templates: str | Path | None = None) -> list[str]:
+    """The templates :func:`code_digest` hashes: every ``*.j2`` of the templates directory, sorted."""
+    from .resources import templates_dir
+    root = Path(templates) if templates is not None else templates_dir()
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*.j2") if not p.name.startswith("."))
+
+
+def _feed(h, label: str, data: bytes) -> None:
+    # name, length and bytes: no two different file sets hash alike by shifting bytes between files
+    h.update(label.encode() + b"\0" + len(data).to_bytes(8, "little"))
+    h.update(data)
+
+
+def code_digest(package: str | Path | None = None, templates: str | Path | None = None) -> str:
+    """SHA-256 of the source that shapes the generated code.
+
+    Parameters
+    ----------
+    package : path, optional
+        The package directory to hash (default: this installed package); a copy works too.
+    templates : path, optional
+        The templates directory (default: ``resources.templates_dir()``).
+
+    Returns
+    -------
+    str
+        Hex digest over each covered module (:func:`covered_modules`) and template
+        (:func:`covered_templates`), in sorted order, each hashed with its relative path.
+    """
+    from .resources import templates_dir
+    root = Path(package) if package is not None else package_dir()
+    troot = Path(templates) if templates is not None else templates_dir()
+    h = hashlib.sha256()
+    for rel in covered_modules(root):
+        _feed(h, f"symflex/{rel}", (root / rel).read_bytes())
+    for rel in covered_templates(troot):
+        _feed(h, f"templates/{rel}", (troot / rel).read_bytes())
+    return h.hexdigest()
+
+
+def verify_library(directory: str | Path, manifest: Manifest) -> bool:
+    """Whether ``directory`` holds the library ``manifest`` recorded: the file exists and has the
+    recorded size and SHA-256. False for a manifest written before compilation (no library fields)."""
+    lib = Path(directory) / manifest.library_file
+    if not manifest.library_sha256 or not lib.is_file():
+        return False
+    return lib.stat().st_size == manifest.library_size and file_sha256(lib) == manifest.library_sha256
+
+
+def reusable_manifest(directory: str | Path, digest: str) -> Manifest | None:
+    """The manifest of a cached build in ``directory`` if it may be reused for ``digest``, else None
+    (the reason logged): ``manifest.json`` must parse, carry ``digest``, and the library must verify."""
+    d = Path(directory)
+    mf = d / "manifest.json"
+    if not mf.is_file():
+        log.info("no cached build in %s: building", d)
+        return None
+    try:
+        manifest = Manifest.from_json(mf.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        log.warning("cached build %s: unreadable manifest.json (%s): rebuilding", d, e)
+        return None
+    if manifest.digest != digest:
+        log.warning("cached build %s: manifest digest %s is not the scene's %s: rebuilding",
+                    d, manifest.digest[:16], digest[:16])
+        return None
+    if not verify_library(d, manifest):
+        lib = d / manifest.library_file
+        have = f"{lib.stat().st_size} bytes" if lib.is_file() else "missing"
+        want = f"{manifest.library_size} bytes" if manifest.library_sha256 else "none recorded"
+        log.warning("cached build %s: %s does not match the manifest (file %s, recorded %s, or its "
+                    "SHA-256 differs): rebuilding", d, manifest.library_file, have, want)
+        return None
+    return manifest

@@ -1,0 +1,166 @@
+"""The explicit form of a tree of flexible bodies in O(N): an articulated-body recursion.
+
+Each body b has its generalized velocity W_b = (w_b on the kept rigid rows, etadot_b) of
+dimension n_b, its equations M_b Wdot_b = f_b + (joint and child forces), and hangs on its parent
+by::
+
+    W_b = Phi_b W_p + H_b nu_b,        Wdot_b = Phi_b Wdot_p + H_b nudot_b + c_b
+
+with nu_b its own speeds (joint speeds, modal rates), Phi_b the parent-to-child map (the
+kinematic step's dw/dw_p and its columns of the parent's modal rates), H_b the columns of its own
+speeds and c_b the velocity-dependent (and prescribed) part of its acceleration. The
+articulated-body recursion (Featherstone's, with body "spaces" of dimension 6 + n instead of 6)
+then solves M udot = f with one backward pass (articulated inertias P_b and bias forces z_b) and
+one forward pass, in O(N) operations and without forming or factoring M::
+
+    P_b = M_b + sum_c Phi_c^T Pa_c Phi_c,      z_b = -f_b + sum_c Phi_c^T za_c
+    D_b = H_b^T P_b H_b,                       Pa_b = P_b - P_b H_b D_b^-1 H_b^T P_b
+    za_b = z_b + P_b c_b + P_b H_b D_b^-1 (tau_b - H_b^T (z_b + P_b c_b))
+    nudot_b = D_b^-1 (tau_b - H_b^T (z_b + P_b (Phi_b Wdot_p + c_b)))
+
+Constraint rows B udot + bias + stab = 0 (loop joints, Tisserand frames) close through their
+multipliers: with Y = M^-1 B^T (one recursion pass per row, reusing the factors),
+(B Y) lambda = B M^-1 f + bias + stab and udot = M^-1 f - Y lambda.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+
+
+@dataclass
+class Link:
+    """One body's pieces of the recursion (SX expressions of t, x, p)."""
+
+    parent: int | None    # index of the parent body, None for a root
+    own: list             # columns of u that are the body's own speeds
+    M: object             # (n_b, n_b)
+    f: object             # (n_b,)
+    H: object             # (n_b, len(own))
+    Phi: object           # (n_b, n_parent) or None
+    c: object             # (n_b,)
+    tau: object           # (len(own),) generalized drive forces on the own speeds
+
+
+class LDL:
+    """The LDL^T factors of a small symmetric positive definite SX matrix, written out (no
+    pivoting: D_b is a mass matrix of the body's own speeds); solves reuse them."""
+
+    def __init__(self, A):
+        n = A.shape[0]
+        self.n = n
+        self.L = [[None] * n for _ in range(n)]
+        self.d = [None] * n
+        L, d = self.L, self.d
+        for j in range(n):
+            d[j] = A[j, j] - sum((L[j][k] * L[j][k] * d[k] for k in range(j)), ca.SX(0))
+            for i in range(j + 1, n):
+                L[i][j] = (A[i, j] - sum((L[i][k] * L[j][k] * d[k] for k in range(j)), ca.SX(0))) / d[j]
+
+    def solve(self, b):
+        n, L, d = self.n, self.L, self.d
+        if b.shape[1] > 1:
+            return ca.horzcat(*[self.solve(b[:, j]) for j in range(b.shape[1])])
+        y = [None] * n
+        for i in range(n):
+            y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
+        xs = [None] * n
+        for i in reversed(range(n)):
+            xs[i] = y[i] / d[i] - sum((L[k][i] * xs[k] for k in range(i + 1, n)), ca.SX(0))
+        return ca.vertcat(*xs)
+
+
+def _factor(links):
+    """Backward pass of the position-dependent part: P_b, U_b = P_b H_b and D_b's factors, per body."""
+    n = len(links)
+    P = [lk.M for lk in links]
+    U, D = [None] * n, [None] * n
+    for b in reversed(range(n)):
+        lk = links[b]
+        Pa = P[b]
+        if lk.own:
+            U[b] = P[b] @ lk.H
+            D[b] = LDL(lk.H.T @ U[b])
+            Pa = P[b] - U[b] @ D[b].solve(U[b].T)
+        if lk.parent is not None:
+            P[lk.parent] = P[lk.parent] + lk.Phi.T @ Pa @ lk.Phi
+    return P, U, D
+
+
+def _passes(links, P, U, D, forces, biased: bool):
+    """One backward (bias forces) and forward (accelerations) pass; ``forces[b]`` is the generalized
+    force on body b's own speeds; with ``biased`` the bodies' f_b and c_b enter, else they are zero
+    (then the result is M^-1 applied to the forces)."""
+    n = len(links)
+    z = [(-lk.f if biased else ca.SX.zeros(lk.M.shape[0])) for lk in links]
+    za = [None] * n
+    for b in reversed(range(n)):
+        lk = links[b]
+        zc = z[b] + (P[b] @ lk.c if biased else 0)
+        za[b] = zc + (U[b] @ D[b].solve(forces[b] - lk.H.T @ zc) if lk.own else 0)
+        if lk.parent is not None:
+            z[lk.parent] = z[lk.parent] + lk.Phi.T @ za[b]
+    Wdot = [None] * n
+    nudot = [None] * n
+    for b in range(n):
+        lk = links[b]
+        a = (lk.c if biased else ca.SX.zeros(lk.M.shape[0]))
+        if lk.parent is not None:
+            a = a + lk.Phi @ Wdot[lk.parent]
+        if lk.own:
+            nudot[b] = D[b].solve(forces[b] - lk.H.T @ (z[b] + P[b] @ a))
+            a = a + lk.H @ nudot[b]
+        Wdot[b] = a
+    return nudot
+
+
+def _scatter(links, nudot, nu: int):
+    out = ca.SX.zeros(nu)
+    for lk, v in zip(links, nudot):
+        for k, col in enumerate(lk.own):
+            out[col] = v[k]
+    return out
+
+
+def _gather(links, vec):
+    """A generalized force over u, split into each body's own speeds."""
+    return [ca.vertcat(*[vec[c] for c in lk.own]) if lk.own else ca.SX(0, 1) for lk in links]
+
+
+def solve(links, nu: int, B, bias, stab):
+    """(udot, lambda) of M udot + B^T lambda = f, B udot + bias + stab = 0, by the recursion."""
+    P, U, D = _factor(links)
+    udot0 = _scatter(links, _passes(links, P, U, D, [lk.tau for lk in links], True), nu)
+    nl = B.shape[0]
+    if not nl:
+        return udot0, ca.SX(0, 1)
+    Y = ca.horzcat(*[_scatter(links, _passes(links, P, U, D, _gather(links, B[i, :].T), False), nu)
+                     for i in range(nl)])
+    lam = ca.solve(B @ Y, B @ udot0 + bias + stab)
+    return udot0 - Y @ lam, lam
+
+
+def residual(links, nu: int, udot):
+    """M udot - f by the recursive Newton-Euler passes (forward: accelerations, backward: forces),
+    in O(N) and without forming M."""
+    n = len(links)
+    Wdot = [None] * n
+    for b, lk in enumerate(links):
+        a = lk.c + (lk.Phi @ Wdot[lk.parent] if lk.parent is not None else 0)
+        if lk.own:
+            a = a + lk.H @ ca.vertcat(*[udot[c] for c in lk.own])
+        Wdot[b] = a
+    F = [lk.M @ Wdot[b] - lk.f for b, lk in enumerate(links)]
+    out = ca.SX.zeros(nu)
+    for b in reversed(range(n)):
+        lk = links[b]
+        if lk.own:
+            r = lk.H.T @ F[b] - lk.tau
+            for k, col in enumerate(lk.own):
+                out[col] = r[k]
+        if lk.parent is not None:
+            F[lk.parent] = F[lk.parent] + lk.Phi.T @ F[b]
+    return out
