@@ -13,7 +13,7 @@ import casadi as ca
 
 from . import expr as ex
 from .bodyfn import body_function
-from .functions import BAUMGARTE, equation_functions, output_function, state_jacobian, symbolic_jacobian
+from .functions import BAUMGARTE, equation_functions, output_function, sized_jacobian
 from .kinematics import kin_step, motion_function, quat_matrix, quat_rate, rodrigues
 from .loops import loop_function, loop_rows
 from .model import CasadiModel, Layout
@@ -297,8 +297,9 @@ class Assembler:
                                               Mw=(wdot, Mw) if Mw is not None else None, explicit=explicit)
         if dae is not None and not isinstance(M, ca.SX):   # the DAE residual by the O(N) passes, flat SX
             fns["dae"] = dae
-            if symbolic_jacobian(self.scene.jacobian, dae):
-                fns["jac_dae"] = state_jacobian(dae)
+            jac_dae = sized_jacobian(self.scene.jacobian, dae)
+            if jac_dae is not None:
+                fns["jac_dae"] = jac_dae
         if self.scene.loops:
             fns["loops"] = ca.Function(f"{self.name}_loops", [t, x, p], [phi, phid, B_loops], ["t", "x", "p"],
                                        ["phi", "phidot", "B"])

@@ -50,6 +50,7 @@ def state_jacobian(f: ca.Function) -> ca.Function:
 
 
 JACOBIAN_LIMIT = 20000  # DAE residual instructions above which "auto" leaves the Jacobian to finite differences
+JACOBIAN_SIZE_LIMIT = 50000  # instructions of a generated Jacobian above which "auto" drops it (code size, -O level)
 
 
 def symbolic_jacobian(mode: str, dae: ca.Function) -> bool:
@@ -57,6 +58,15 @@ def symbolic_jacobian(mode: str, dae: ca.Function) -> bool:
     if mode == "auto":
         return dae.n_instructions() <= JACOBIAN_LIMIT
     return mode == "symbolic"
+
+
+def sized_jacobian(mode: str, f: ca.Function):
+    """``state_jacobian(f)`` if ``build.jacobian`` asks for it and, under ``auto``, if its code stays small
+    (a recursive residual is cheap, but its Jacobian can be 30 times its size); None otherwise."""
+    if not symbolic_jacobian(mode, f):
+        return None
+    jac = state_jacobian(f)
+    return jac if mode == "symbolic" or jac.n_instructions() <= JACOBIAN_SIZE_LIMIT else None
 
 
 def equation_functions(name, t, x, p, qdot, M, f, B, bias, h, Bh, x_names, lambda_names, jacobian="auto",

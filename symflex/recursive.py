@@ -73,6 +73,18 @@ class LDL:
         return ca.vertcat(*xs)
 
 
+def _upper(A):
+    """A symmetric matrix from the upper triangle of ``A``: the lower triangle's operations are then
+    never used, so they drop out of the generated function."""
+    n = A.shape[0]
+    out = ca.SX(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            out[i, j] = A[i, j]
+            out[j, i] = A[i, j]
+    return out
+
+
 def _factor(links):
     """Backward pass of the position-dependent part: P_b, U_b = P_b H_b and D_b's factors, per body."""
     n = len(links)
@@ -83,10 +95,10 @@ def _factor(links):
         Pa = P[b]
         if lk.own:
             U[b] = P[b] @ lk.H
-            D[b] = LDL(lk.H.T @ U[b])
-            Pa = P[b] - U[b] @ D[b].solve(U[b].T)
+            D[b] = LDL(_upper(lk.H.T @ U[b]))
+            Pa = _upper(P[b] - U[b] @ D[b].solve(U[b].T))
         if lk.parent is not None:
-            P[lk.parent] = P[lk.parent] + lk.Phi.T @ Pa @ lk.Phi
+            P[lk.parent] = _upper(P[lk.parent] + lk.Phi.T @ Pa @ lk.Phi)
     return P, U, D
 
 
