@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from .functions import LDL
+
 
 
 @dataclass
@@ -43,34 +45,6 @@ class Link:
     Phi: object           # (n_b, n_parent) or None
     c: object             # (n_b,)
     tau: object           # (len(own),) generalized drive forces on the own speeds
-
-
-class LDL:
-    """The LDL^T factors of a small symmetric positive definite SX matrix, written out (no
-    pivoting: D_b is a mass matrix of the body's own speeds); solves reuse them."""
-
-    def __init__(self, A):
-        n = A.shape[0]
-        self.n = n
-        self.L = [[None] * n for _ in range(n)]
-        self.d = [None] * n
-        L, d = self.L, self.d
-        for j in range(n):
-            d[j] = A[j, j] - sum((L[j][k] * L[j][k] * d[k] for k in range(j)), ca.SX(0))
-            for i in range(j + 1, n):
-                L[i][j] = (A[i, j] - sum((L[i][k] * L[j][k] * d[k] for k in range(j)), ca.SX(0))) / d[j]
-
-    def solve(self, b):
-        n, L, d = self.n, self.L, self.d
-        if b.shape[1] > 1:
-            return ca.horzcat(*[self.solve(b[:, j]) for j in range(b.shape[1])])
-        y = [None] * n
-        for i in range(n):
-            y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
-        xs = [None] * n
-        for i in reversed(range(n)):
-            xs[i] = y[i] / d[i] - sum((L[k][i] * xs[k] for k in range(i + 1, n)), ca.SX(0))
-        return ca.vertcat(*xs)
 
 
 def _upper(A):
