@@ -85,6 +85,74 @@ class Reader:
         v = self.raw(key, default)
         return check_expression(v, self._p(key), names)
 
+    def expressions(self, key: str, names: Iterable[str], default: Any = ..., *, length: int | None = None) -> tuple:
+        """A list of expressions (numbers or expression strings), each checked with its index in the path.
+
+        Parameters
+        ----------
+        key : str
+            The key.
+        names : iterable of str
+            Names the expressions may use besides ``t`` and ``pi``.
+        default : list, optional
+            Used when the key is absent (required if not given).
+        length : int, optional
+            Required number of entries.
+
+        Returns
+        -------
+        tuple
+            The parsed expressions.
+        """
+        v = self.seq(key, default, length=length)
+        return tuple(check_expression(x, f"{self._p(key)}[{i}]", names) for i, x in enumerate(v))
+
+    def direction(self, key: str, default: Any = ...) -> tuple[list[float], float]:
+        """A nonzero 3-vector (an axis) and its norm.
+
+        Parameters
+        ----------
+        key : str
+            The key.
+        default : list, optional
+            Used when the key is absent (required if not given).
+
+        Returns
+        -------
+        vector : list of float
+            As given (not normalised).
+        norm : float
+            Its Euclidean norm, > 0.
+        """
+        v = self.vector(key, default)
+        norm = math.sqrt(sum(a * a for a in v))
+        if norm == 0:
+            raise self.error(key, f"must be a nonzero vector, got {v}")
+        return v, norm
+
+    def quaternion(self, key: str, default: Any = ...) -> tuple[list[float], float]:
+        """A unit quaternion ``[w, x, y, z]`` (norm 1 to 1e-6) and its norm.
+
+        Parameters
+        ----------
+        key : str
+            The key.
+        default : list, optional
+            Used when the key is absent (required if not given).
+
+        Returns
+        -------
+        quaternion : list of float
+            As given (not renormalised).
+        norm : float
+            Its Euclidean norm.
+        """
+        q = self.vector(key, default, length=4)
+        norm = math.sqrt(sum(a * a for a in q))
+        if abs(norm - 1) > 1e-6:
+            raise self.error(key, f"must be a unit quaternion [w, x, y, z], got norm {norm:.6g}")
+        return q, norm
+
     # -- containers ----------------------------------------------------------
     def sub(self, key: str, default: Any = ...) -> "Reader":
         v = self.raw(key, default)
@@ -158,3 +226,25 @@ def check_expression(v: Any, path: str, names: Iterable[str]):
         return ex.parse(v, names)
     except ex.ExpressionError as e:
         raise SceneError(f"{path}: {e}, got {_show(v)}") from None
+
+
+def check_point_names(r: Reader, names: Iterable, *, show: bool = True) -> None:
+    """Raise unless every material point name in ``names`` (the keys of mapping ``r``) is an identifier.
+
+    Parameters
+    ----------
+    r : Reader
+        The ``points`` mapping (its path prefixes the message).
+    names : iterable
+        The point names.
+    show : bool
+        Whether the message ends with the offending name (``, got 'x y'``).
+
+    Raises
+    ------
+    SceneError
+        Naming the first offending point.
+    """
+    for k in names:
+        if not (isinstance(k, str) and k.isidentifier()):
+            raise SceneError(f"{r.path}.{k}: point names must be identifiers" + (f", got {k!r}" if show else ""))

@@ -25,6 +25,9 @@ import capture  # noqa: E402
 
 NAMES = sorted(p.stem for p in DATA.glob("*.npz"))
 
+# every example twice (its own integrator and RK4): about 80 s, run in CI with the slow cases
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.parametrize("name", NAMES)
 def test_example_trajectories_and_counts_are_unchanged(name):

@@ -30,10 +30,14 @@ import numpy as np
 import scipy.io as sio
 import scipy.sparse as sp
 
+from ..validate import Reader, SceneError, check_number, check_point_names
 from .base import MaterialPoint, ModalBody
 from .modal import elastic_modes
 
 DOF_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+
+SCENE_KEYS = ("modes", "clamped_nodes", "dofs", "file", "mass", "stiffness", "nodes", "points")
+"""Keys of a scene's ``fe`` block (docs/scenes.md)."""
 
 
 def parse_dof_layout(layout):
@@ -96,6 +100,53 @@ def _node_arg(ref, n, what):
     return int(ref)
 
 
+def _check_nodes(nodes) -> np.ndarray:
+    """(N, 3) float node positions (z = 0 added to 2-D ones), finite, N > 0."""
+    r = np.asarray(nodes, dtype=float)
+    if r.ndim != 2 or r.shape[1] not in (2, 3) or r.shape[0] == 0:
+        raise ValueError(f"nodes: expected an (N, 3) or (N, 2) array, got shape {r.shape}")
+    if not np.all(np.isfinite(r)):
+        raise ValueError("nodes: contains non-finite coordinates")
+    return np.column_stack([r, np.zeros(len(r))]) if r.shape[1] == 2 else r.copy()
+
+
+def _check_points(points, n_nodes: int) -> dict:
+    """Material point name -> node index."""
+    pts = {}
+    for pname, p in (points or {}).items():
+        if not isinstance(pname, str) or not pname:
+            raise ValueError(f"points: names must be non-empty strings, got {pname!r}")
+        pts[pname] = _node_arg(p, n_nodes, f"points[{pname!r}]")
+    return pts
+
+
+def _mass_form(M, n_nodes: int, nd: int, trans) -> tuple[np.ndarray, float]:
+    """The translational mass form averaged over the directions ``trans`` (module docstring), and its total."""
+    base = np.arange(n_nodes) * nd
+    mass_form = np.zeros((n_nodes, n_nodes))
+    for _, d in trans:
+        blk = M[base + d][:, base + d]
+        mass_form += blk.toarray() if sp.issparse(blk) else blk
+    mass_form /= len(trans)
+    mass_form = 0.5 * (mass_form + mass_form.T)
+    total = float(mass_form.sum())
+    if not total > 0.0:
+        raise ValueError(f"M: the translational DOFs carry no positive total mass (got {total:.6g})")
+    return mass_form, total
+
+
+def _mode_fields(Phi: np.ndarray, n_nodes: int, nd: int, trans, rots) -> tuple[np.ndarray, np.ndarray]:
+    """Translations and rotations (n, N, 3) at the nodes from the DOF mode shapes ``Phi`` (ndof, n)."""
+    n = Phi.shape[1]
+    P = Phi.T.reshape(n, n_nodes, nd)
+    modes, rot = np.zeros((n, n_nodes, 3)), np.zeros((n, n_nodes, 3))
+    for a, d in trans:
+        modes[:, :, a] = P[:, :, d]
+    for a, d in rots:
+        rot[:, :, a] = P[:, :, d]
+    return modes, rot
+
+
 def fe_body(name, *, mass, stiffness, nodes, dof_layout, n_modes, clamped_nodes=(), points=None,
             rigid_tol=1e-8, source="finite elements"):
     """A flexible body from assembled finite-element matrices.
@@ -129,46 +180,22 @@ def fe_body(name, *, mass, stiffness, nodes, dof_layout, n_modes, clamped_nodes=
         nodes and point rotations from the rx, ry, rz DOFs (zeros if absent).
     """
     layout = parse_dof_layout(dof_layout)
-    r = np.asarray(nodes, dtype=float)
-    if r.ndim != 2 or r.shape[1] not in (2, 3) or r.shape[0] == 0:
-        raise ValueError(f"nodes: expected an (N, 3) or (N, 2) array, got shape {r.shape}")
-    if not np.all(np.isfinite(r)):
-        raise ValueError("nodes: contains non-finite coordinates")
-    r = np.column_stack([r, np.zeros(len(r))]) if r.shape[1] == 2 else r.copy()
+    r = _check_nodes(nodes)
     N, nd = len(r), len(layout)
     ndof = N * nd
     M = _matrix(mass, "M", ndof, f"({N} nodes x {nd} DOFs {''.join(layout)!r})")
     K = _matrix(stiffness, "K", ndof, "to match M")
     clamped = sorted({_node_arg(p, N, "clamped_nodes") for p in clamped_nodes})
-    pts = {}
-    for pname, p in (points or {}).items():
-        if not isinstance(pname, str) or not pname:
-            raise ValueError(f"points: names must be non-empty strings, got {pname!r}")
-        pts[pname] = _node_arg(p, N, f"points[{pname!r}]")
+    pts = _check_points(points, N)
     trans = [(a, layout.index(c)) for a, c in enumerate("xyz") if c in layout]
     rots = [(a, layout.index(c)) for a, c in enumerate(("rx", "ry", "rz")) if c in layout]
-    base = np.arange(N) * nd
-    mass_form = np.zeros((N, N))
-    for _, d in trans:
-        blk = M[base + d][:, base + d]
-        mass_form += blk.toarray() if sp.issparse(blk) else blk
-    mass_form /= len(trans)
-    mass_form = 0.5 * (mass_form + mass_form.T)
-    total = float(mass_form.sum())
-    if not total > 0.0:
-        raise ValueError(f"M: the translational DOFs carry no positive total mass (got {total:.6g})")
+    mass_form, total = _mass_form(M, N, nd, trans)
     fixed = [p * nd + d for p in clamped for d in range(nd)]
     try:
         freqs, Phi = elastic_modes(M, K, n_modes=n_modes, fixed_dofs=fixed, rigid_tol=rigid_tol, total_mass=total)
     except ValueError as exc:
         raise ValueError(f"body {name!r}: {exc}") from exc
-    n = Phi.shape[1]
-    P = Phi.T.reshape(n, N, nd)
-    modes, rot = np.zeros((n, N, 3)), np.zeros((n, N, 3))
-    for a, d in trans:
-        modes[:, :, a] = P[:, :, d]
-    for a, d in rots:
-        rot[:, :, a] = P[:, :, d]
+    modes, rot = _mode_fields(Phi, N, nd, trans, rots)
     Mq, Kq = Phi.T @ (M @ Phi), Phi.T @ (K @ Phi)
     material = {pname: MaterialPoint(position=r[p].copy(), modes=modes[:, p, :].copy(), rotations=rot[:, p, :].copy())
                 for pname, p in pts.items()}
@@ -285,3 +312,74 @@ def load_fe(*paths, dof_layout=None):
     elif layout is None:
         layout = _default_layout(np.shape(M)[0] if len(np.shape(M)) == 2 else -1, len(r))
     return {"mass": M, "stiffness": K, "nodes": r, "dof_layout": "".join(layout), "source": source}
+
+
+# -- the scene's ``fe`` block (the body-source registry of symflex.bodies) -----------------------------------
+
+
+def _scene_file(s: Reader, key: str, directory: Path) -> Path:
+    """The file ``key`` names: relative, without '..', existing, and (links resolved) under ``directory``."""
+    rel = s.string(key)
+    p = Path(rel)
+    if p.is_absolute() or ".." in p.parts:
+        raise s.error(key, f"must be a path relative to the scene's directory without '..', got {rel!r}")
+    full = directory / p
+    if not full.is_file():
+        raise s.error(key, f"file not found: {rel!r} (relative to {directory})")
+    if not full.resolve().is_relative_to(directory.resolve()):
+        raise s.error(key, f"must lie under the scene's directory (a symbolic link leads outside), got {rel!r}")
+    return full
+
+
+def parse_scene_source(s: Reader, directory: Path) -> dict:
+    """Validate a scene's ``fe`` block.
+
+    Parameters
+    ----------
+    s : Reader
+        The block (path ``bodies[i].fe``).
+    directory : Path
+        The scene's directory; the matrix and node files must lie under it.
+
+    Returns
+    -------
+    dict
+        ``n_modes``, ``clamped_nodes``, ``dofs``, ``points`` and either ``file`` or ``mass``,
+        ``stiffness`` and ``nodes`` (full paths); see :func:`from_scene`.
+
+    Raises
+    ------
+    SceneError
+        Naming the key, the value and what is expected.
+    """
+    src = dict(n_modes=s.number("modes", min=1, max=200, integer=True),
+               clamped_nodes=tuple(check_number(v, f"{s.path}.clamped_nodes[{i}]", min=0, integer=True)
+                                   for i, v in enumerate(s.seq("clamped_nodes", []))),
+               dofs=s.string("dofs", None) if s.has("dofs") else None)
+    for key in ("file", "mass", "stiffness", "nodes"):
+        if s.has(key):
+            src[key] = _scene_file(s, key, directory)
+    given = [k for k in ("mass", "stiffness", "nodes") if k in src]
+    if "file" in src and given:
+        raise SceneError(f"{s.path}: give file (an .npz), or mass, stiffness and nodes files, not both, "
+                         f"got file and {', '.join(given)}")
+    if "file" not in src and len(given) != 3:
+        raise SceneError(f"{s.path}: give file (an .npz), or mass, stiffness and nodes files, got "
+                         f"{', '.join(given) or 'none of them'}")
+    pts = s.sub("points", {})
+    src["points"] = {k: pts.number(k, min=0, integer=True) for k in list(pts.data)}
+    check_point_names(pts, src["points"])
+    return src
+
+
+def from_scene(name: str, source: dict) -> ModalBody:
+    """The body a scene's validated ``fe`` block describes: :func:`load_fe` its files, then :func:`fe_body`."""
+    src = dict(source)
+    files = (src.pop("file"),) if "file" in src else (src.pop("mass"), src.pop("stiffness"), src.pop("nodes"))
+    dofs = src.pop("dofs", None)
+    return fe_body(name, **load_fe(*files, dof_layout=dofs), **src)
+
+
+def constrained(source: dict) -> bool:
+    """Clamped nodes: no free-free modes."""
+    return bool(source["clamped_nodes"])

@@ -10,13 +10,18 @@ node p) and its modes come from :func:`symflex.bodies.modal.elastic_modes`.
 from __future__ import annotations
 
 from numbers import Integral, Real
+from pathlib import Path
 
 import numpy as np
 
+from ..validate import Reader, SceneError, check_number, check_seq
 from .base import MaterialPoint, ModalBody
 from .modal import elastic_modes
 
 _DIRECTIONS = {"x": 0, "y": 1, "z": 2}
+
+SCENE_KEYS = ("masses", "positions", "names", "springs", "clamps", "modes")
+"""Keys of a scene's ``lumped`` block (docs/scenes.md)."""
 
 
 def _node_index(ref, names, what):
@@ -173,3 +178,89 @@ def lumped_body(name, *, masses, positions, springs, n_modes=None, clamps=None, 
                      source=f"lumped: {n} masses, {len(springs)} springs, {len(fixed)} clamped DOFs")
     body.check()
     return body
+
+
+# -- the scene's ``lumped`` block (the body-source registry of symflex.bodies) -----------------------------------
+
+
+def _scene_positions(s: Reader, n: int) -> list:
+    pos = s.seq("positions", length=n)
+    positions = []
+    for i, p in enumerate(pos):
+        p = check_seq(p, f"{s.path}.positions[{i}]")
+        if len(p) not in (2, 3):
+            raise SceneError(f"{s.path}.positions[{i}]: must have 2 or 3 coordinates, got {len(p)}")
+        positions.append([check_number(x, f"{s.path}.positions[{i}][{j}]") for j, x in enumerate(p)] + [0.0] * (3 - len(p)))
+    return positions
+
+
+def _scene_springs(s: Reader, node_names: list) -> list:
+    springs = []
+    for i, sp_ in enumerate(s.seq("springs", min_length=1)):
+        sp_ = check_seq(sp_, f"{s.path}.springs[{i}]", length=3)
+        ends = []
+        for j in range(2):
+            e = sp_[j]
+            if isinstance(e, str) and e in node_names:
+                e = node_names.index(e)
+            e = check_number(e, f"{s.path}.springs[{i}][{j}]", min=0, max=len(node_names) - 1, integer=True)
+            ends.append(e)
+        springs.append((ends[0], ends[1], check_number(sp_[2], f"{s.path}.springs[{i}][2]", min_exclusive=0)))
+    return springs
+
+
+def _scene_clamps(s: Reader, node_names: list) -> dict:
+    cl = s.sub("clamps", {})
+    clamps = {}
+    for k in list(cl.data):
+        if k not in node_names:
+            raise SceneError(f"{cl.path}.{k}: unknown node; expected one of {', '.join(node_names)}")
+        d = cl.string(k)
+        if not d or any(c not in "xyz" for c in d):
+            raise SceneError(f"{cl.path}.{k}: must be a string of directions from 'xyz', got {d!r}")
+        clamps[k] = list(d)
+    return clamps
+
+
+def parse_scene_source(s: Reader, directory: Path) -> dict:
+    """Validate a scene's ``lumped`` block.
+
+    Parameters
+    ----------
+    s : Reader
+        The block (path ``bodies[i].lumped``).
+    directory : Path
+        The scene's directory (unused: a lumped body names no files).
+
+    Returns
+    -------
+    dict
+        Keyword arguments of :func:`lumped_body` (``names`` becomes ``node_names``, ``modes``
+        ``n_modes``; positions get z = 0 if 2-D, springs end at node indices).
+
+    Raises
+    ------
+    SceneError
+        Naming the key, the value and what is expected.
+    """
+    masses = [check_number(m, f"{s.path}.masses[{i}]", min_exclusive=0)
+              for i, m in enumerate(s.seq("masses", min_length=2))]
+    positions = _scene_positions(s, len(masses))
+    node_names = s.seq("names", [f"p{i}" for i in range(len(masses))], length=len(masses))
+    for i, nm in enumerate(node_names):
+        if not (isinstance(nm, str) and nm.isidentifier()):
+            raise SceneError(f"{s.path}.names[{i}]: must be an identifier, got {nm!r}")
+    springs = _scene_springs(s, node_names)
+    clamps = _scene_clamps(s, node_names)
+    return dict(masses=masses, positions=positions, springs=springs, node_names=list(node_names),
+                clamps=clamps or None, n_modes=s.number("modes", None, min=1, integer=True))
+
+
+def from_scene(name: str, source: dict) -> ModalBody:
+    """The body a scene's validated ``lumped`` block describes (:func:`lumped_body` with its keyword arguments)."""
+    return lumped_body(name, **source)
+
+
+def constrained(source: dict) -> bool:
+    """Clamped nodes: no free-free modes."""
+    return bool(source["clamps"])

@@ -146,6 +146,70 @@ def _sparse_solve(M, K, n_modes, lam_ref, rigid_tol):
         k = min(2 * k, n - 1)
 
 
+def _check_arguments(M, K, fixed_dofs, n_modes, rigid_tol, total_mass, sym_tol):
+    """Validated :func:`elastic_modes` arguments: symmetrized M and K, the sorted fixed DOFs and the total mass."""
+    M, K = _as_matrix(M, "M"), _as_matrix(K, "K")
+    n = M.shape[0]
+    if K.shape != M.shape:
+        raise ValueError(f"K: expected {n}x{n} to match M, got {K.shape[0]}x{K.shape[1]}")
+    M, K = _symmetrized(M, "M", sym_tol), _symmetrized(K, "K", sym_tol)
+    _check_mass(M)
+    dk = K.diagonal()
+    if dk.min() < 0.0:
+        i = int(np.argmin(dk))
+        raise ValueError(f"K: negative diagonal entry K[{i},{i}] = {dk[i]:.6g} (not positive semi-definite)")
+    fixed = np.unique(np.asarray(fixed_dofs, dtype=int).ravel())
+    if fixed.size and (fixed[0] < 0 or fixed[-1] >= n):
+        raise ValueError(f"fixed_dofs: DOF out of range 0..{n - 1}: {fixed[(fixed < 0) | (fixed >= n)].tolist()}")
+    if n_modes is not None and (int(n_modes) != n_modes or n_modes < 1):
+        raise ValueError(f"n_modes: must be a positive integer or None, got {n_modes!r}")
+    if not (np.isfinite(rigid_tol) and 0.0 < rigid_tol < 1.0):
+        raise ValueError(f"rigid_tol: must be in (0, 1), got {rigid_tol!r}")
+    total_mass = 1.0 if total_mass is None else float(total_mass)
+    if not (np.isfinite(total_mass) and total_mass > 0.0):
+        raise ValueError(f"total_mass: must be > 0, got {total_mass!r}")
+    return M, K, fixed, total_mass
+
+
+def _lowest_elastic(Mf, Kf, n_modes, rigid_tol):
+    """The lowest ``n_modes`` (None: all) elastic eigenpairs of the free DOFs, ascending; zero modes removed."""
+    dm, dkf = Mf.diagonal(), Kf.diagonal()
+    massive = dm > 1e-12 * max(dm.max(), 0.0)
+    lam_ref = float(np.max(dkf[massive] / dm[massive])) if massive.any() else 0.0
+    if lam_ref <= 0.0:
+        raise ValueError("no elastic modes: K vanishes on every free DOF that carries mass")
+    if n_modes is not None and Mf.shape[0] > DENSE_LIMIT:
+        lam, X = _sparse_solve(Mf, Kf, int(n_modes), lam_ref, rigid_tol)
+    else:
+        dense = (lambda A: A.toarray()) if sp.issparse(Mf) else (lambda A: A)
+        lam, X = _dense_solve(dense(Mf), dense(Kf))
+    zero = _zero_mask(lam, lam_ref, rigid_tol)
+    if np.any(lam[~zero] < 0.0):
+        raise ValueError(f"K: not positive semi-definite on the free DOFs (eigenvalue omega^2 = {lam[~zero].min():.6g})")
+    lam, X = lam[~zero], X[:, ~zero]
+    if lam.size == 0:
+        raise ValueError(
+            f"no elastic modes: all {zero.size} computed modes have zero frequency (rigid-body motions or mechanisms)")
+    order = np.argsort(lam)
+    if n_modes is not None:
+        if n_modes > lam.size:
+            raise ValueError(f"n_modes={n_modes} requested but only {lam.size} elastic modes exist")
+        order = order[: int(n_modes)]
+    return lam[order], X[:, order]
+
+
+def _normalised(Phi, M, total_mass):
+    """``Phi`` scaled in place to modal mass ``total_mass``, each column's leading largest entry positive."""
+    mm = np.einsum("ij,ij->j", Phi, M @ Phi)
+    if np.any(mm <= 0.0):
+        raise ValueError("M: not positive semi-definite (a mode has non-positive modal mass)")
+    Phi *= np.sqrt(total_mass / mm)
+    a = np.abs(Phi)
+    lead = np.argmax(a >= (1.0 - 1e-8) * a.max(axis=0), axis=0)
+    Phi *= np.sign(Phi[lead, np.arange(Phi.shape[1])])
+    return Phi
+
+
 def elastic_modes(M, K, *, n_modes=None, fixed_dofs=(), rigid_tol=1e-8, total_mass=None, sym_tol=1e-8):
     """Lowest elastic modes of a free or partly clamped body.
 
@@ -182,63 +246,16 @@ def elastic_modes(M, K, *, n_modes=None, fixed_dofs=(), rigid_tol=1e-8, total_ma
         2000 free DOFs (or when all modes are requested), shift-invert
         ``eigsh`` with a small negative shift beyond.
     """
-    M, K = _as_matrix(M, "M"), _as_matrix(K, "K")
+    M, K, fixed, total_mass = _check_arguments(M, K, fixed_dofs, n_modes, rigid_tol, total_mass, sym_tol)
     n = M.shape[0]
-    if K.shape != M.shape:
-        raise ValueError(f"K: expected {n}x{n} to match M, got {K.shape[0]}x{K.shape[1]}")
-    M, K = _symmetrized(M, "M", sym_tol), _symmetrized(K, "K", sym_tol)
-    _check_mass(M)
-    dk = K.diagonal()
-    if dk.min() < 0.0:
-        i = int(np.argmin(dk))
-        raise ValueError(f"K: negative diagonal entry K[{i},{i}] = {dk[i]:.6g} (not positive semi-definite)")
-    fixed = np.unique(np.asarray(fixed_dofs, dtype=int).ravel())
-    if fixed.size and (fixed[0] < 0 or fixed[-1] >= n):
-        raise ValueError(f"fixed_dofs: DOF out of range 0..{n - 1}: {fixed[(fixed < 0) | (fixed >= n)].tolist()}")
-    if n_modes is not None and (int(n_modes) != n_modes or n_modes < 1):
-        raise ValueError(f"n_modes: must be a positive integer or None, got {n_modes!r}")
-    if not (np.isfinite(rigid_tol) and 0.0 < rigid_tol < 1.0):
-        raise ValueError(f"rigid_tol: must be in (0, 1), got {rigid_tol!r}")
-    total_mass = 1.0 if total_mass is None else float(total_mass)
-    if not (np.isfinite(total_mass) and total_mass > 0.0):
-        raise ValueError(f"total_mass: must be > 0, got {total_mass!r}")
     free = np.setdiff1d(np.arange(n), fixed)
     if free.size == 0:
         raise ValueError("fixed_dofs: every DOF is clamped")
     Mf, Kf = M[free][:, free], K[free][:, free]
-    dm, dkf = Mf.diagonal(), Kf.diagonal()
-    massive = dm > 1e-12 * max(dm.max(), 0.0)
-    lam_ref = float(np.max(dkf[massive] / dm[massive])) if massive.any() else 0.0
-    if lam_ref <= 0.0:
-        raise ValueError("no elastic modes: K vanishes on every free DOF that carries mass")
-    if n_modes is not None and free.size > DENSE_LIMIT:
-        lam, X = _sparse_solve(Mf, Kf, int(n_modes), lam_ref, rigid_tol)
-    else:
-        dense = (lambda A: A.toarray()) if sp.issparse(Mf) else (lambda A: A)
-        lam, X = _dense_solve(dense(Mf), dense(Kf))
-    zero = _zero_mask(lam, lam_ref, rigid_tol)
-    if np.any(lam[~zero] < 0.0):
-        raise ValueError(f"K: not positive semi-definite on the free DOFs (eigenvalue omega^2 = {lam[~zero].min():.6g})")
-    lam, X = lam[~zero], X[:, ~zero]
-    if lam.size == 0:
-        raise ValueError(
-            f"no elastic modes: all {zero.size} computed modes have zero frequency (rigid-body motions or mechanisms)")
-    order = np.argsort(lam)
-    if n_modes is not None:
-        if n_modes > lam.size:
-            raise ValueError(f"n_modes={n_modes} requested but only {lam.size} elastic modes exist")
-        order = order[: int(n_modes)]
-    lam, X = lam[order], X[:, order]
+    lam, X = _lowest_elastic(Mf, Kf, n_modes, rigid_tol)
     Phi = np.zeros((n, lam.size))
     Phi[free] = X
-    mm = np.einsum("ij,ij->j", Phi, M @ Phi)
-    if np.any(mm <= 0.0):
-        raise ValueError("M: not positive semi-definite (a mode has non-positive modal mass)")
-    Phi *= np.sqrt(total_mass / mm)
-    a = np.abs(Phi)
-    lead = np.argmax(a >= (1.0 - 1e-8) * a.max(axis=0), axis=0)
-    Phi *= np.sign(Phi[lead, np.arange(lam.size)])
-    return np.sqrt(lam) / (2.0 * np.pi), Phi
+    return np.sqrt(lam) / (2.0 * np.pi), _normalised(Phi, M, total_mass)
 
 
 def rigid_body_modes(nodes):
