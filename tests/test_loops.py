@@ -118,10 +118,13 @@ def test_flexible_slider_crank_energy_balance_and_deflection():
 
 @pytest.mark.slow
 def test_flexible_slider_crank_drift_bounded_long_run():
-    res = run(slider_crank(FLEX_ROD, t_end=2.0, n_output=201, rtol=1e-7))
+    """The drift sits at the integrator's noise level (1e-10 ... 1e-9 m) with bumps that last about a
+    second, so growth is judged between two halves of 48 crank turns each (a bump in the second
+    half of a 48-turn run had failed the same check over 24-turn halves)."""
+    res = run(slider_crank(FLEX_ROD, t_end=4.0, n_output=401, rtol=1e-7))
     drift = col(res, "drift")
     assert drift.max() < 1e-8
-    # bounded: no growth from the first half of the run (24 crank turns) to the second
+    # bounded: no growth from the first half of the run (48 crank turns) to the second
     half = len(drift) // 2
     assert drift[half:].max() < 3 * drift[:half].max()
 
