@@ -192,8 +192,10 @@ def prepare(scene: Scene) -> Prepared:
     """Build the bodies, change to each frame's basis, decide the effects, compute invariants and
     structures; the model is built from the effective scene (dropped forcing effects and modes
     taken out)."""
+    from .checks import check_expressions
     from .effects import effective_scene
     tic = time.perf_counter()
+    check_expressions(scene)
     done = [_prepare_body(scene, i) for i in range(len(scene.bodies))]
     reports = [rep for _, rep in done]
     n_src = [pt.invariants.n_modes + len(rep.dropped_modes) - len(pt.structure.constraint_axes) for pt, rep in done]

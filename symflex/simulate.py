@@ -188,7 +188,13 @@ def evaluate_outputs(model: LoadedModel, t_grid: np.ndarray, xs: np.ndarray, p: 
     fo = model.cached(("outputs_map", len(t_grid)), lambda: model.function("outputs").map(len(t_grid)))
     # p goes in once (a mapped function repeats an input of the unmapped size): tiling it costs more in the
     # conversion to DM than the evaluation
-    return np.array(fo(t_grid.reshape(1, -1), xs.T, ca.DM(np.asarray(p, dtype=float)))).T
+    y = np.array(fo(t_grid.reshape(1, -1), xs.T, ca.DM(np.asarray(p, dtype=float)))).T
+    from .checks import check_outputs
+    try:
+        check_outputs(model.layout.y, t_grid, y)
+    except ValueError as e:
+        raise SimulationError(str(e)) from None
+    return y
 
 
 def _stats(integ: ca.Function, method: str) -> dict:

@@ -134,6 +134,7 @@ build: {optimization: -O0}
 """
 
 
+@pytest.mark.slow   # about 22 s: run in CI with the slow cases
 def test_free_fourth_order_beam_conserves_energy_and_angular_momentum():
     """Large deflection (0.45 m tip) and a 3-D tumble: the compiled ODE, integrated by DOP853,
     conserves E and H, so mass matrix and forces are the Lagrange equations of the energies."""

@@ -373,6 +373,7 @@ outputs:
         prepare(parse_scene(text))
 
 
+@pytest.mark.slow   # about 18 s per frame: run in CI with the slow cases
 @pytest.mark.parametrize("frame", ["centroidal", "buckens", "tisserand"])
 def test_free_root_in_another_frame_carries_its_children_and_conserves(frame):
     """A free-floating flexible beam in the centroidal or Buckens frame with a rigid body on a material
