@@ -1,4 +1,4 @@
-"""Named effects: which terms of THEORY.md's equations a scene keeps (docs/effects.md).
+"""Named effects: which terms of docs/theory.md's equations a scene keeps (docs/effects.md).
 
 An effect is a documented set of terms. A scene says ``effects: all`` (the
 default: every term), a list of the effects to include, or ``auto``: first

@@ -1,4 +1,4 @@
-"""Symbolic equations of motion of one flexible body (THEORY.md section 3).
+"""Symbolic equations of motion of one flexible body (docs/theory.md section 3).
 
 The derivation works at the level of the invariants: T of eq. (2.18) is
 written with one symbol per invariant entry (or 0 where the frame choice, the

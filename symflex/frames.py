@@ -1,4 +1,4 @@
-"""Reference-frame choices as choices of shape functions (THEORY.md section 4).
+"""Reference-frame choices as choices of shape functions (docs/theory.md section 4).
 
 Each choice transforms a :class:`ModalBody` into the basis its conditions ask
 for and says which invariants vanish by construction; the symbolic

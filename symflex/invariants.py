@@ -1,4 +1,4 @@
-"""Inertia invariants of a flexible body (THEORY.md section 2).
+"""Inertia invariants of a flexible body (docs/theory.md section 2).
 
 Every invariant is a bilinear form of fields over the body's nodes under its
 mass form (see :mod:`symflex.bodies.base`), so the same code serves point
@@ -24,7 +24,7 @@ EPS[0, 2, 1] = EPS[2, 1, 0] = EPS[1, 0, 2] = -1.0
 class Invariants:
     """The constants of one body in one choice of shape functions.
 
-    Names follow THEORY.md section 2; ``n`` is the number of modes.
+    Names follow docs/theory.md section 2; ``n`` is the number of modes.
 
     Attributes
     ----------
@@ -46,7 +46,7 @@ class Invariants:
         kinetic energy kept through fourth degree in (eta, etadot), with
         c(eta) += sum S4_ijkl eta^4, J(eta) += sum J3_ijk eta^3 + sum J4_ijkl eta^4,
         Gamma_k(eta) += sum G3_ijk eta_i eta_j, Me(eta)_ij = Me_ij + sum Me2_ijkl eta_k eta_l,
-        and the strain energy U += 1/24 sum K4_ijkl eta^4 (THEORY.md's order counting, docs/effects.md).
+        and the strain energy U += 1/24 sum K4_ijkl eta^4 (docs/theory.md's order counting, docs/effects.md).
     J2g : optional (n, n, 3, 3): set only when an effect set keeps the geometric-stiffening part of J2
         apart (see :mod:`symflex.effects`); J2 then holds the linear part only.
     """

@@ -40,7 +40,7 @@ def test_rotating_cantilever_matches_published_tables(flapwise):
 
 
 def test_southwell_coefficient_for_slow_rotation(flapwise):
-    """omega_1^2 ~ omega_0^2 + 1.193 Omega^2 for small Omega (Southwell; THEORY.md section 6)."""
+    """omega_1^2 ~ omega_0^2 + 1.193 Omega^2 for small Omega (Southwell; docs/theory.md section 6)."""
     prep, b = flapwise
     w0 = 2 * np.pi * linear_modes(prep, b, parameters={"lambda": 0.0}).frequencies_hz[0]
     lam = 0.2

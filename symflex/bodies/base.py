@@ -3,7 +3,7 @@
 A body source (lumped masses, an analytic beam, finite-element matrices)
 produces a :class:`ModalBody`: node positions, a scalar nodal mass form, mode
 vectors at the nodes, the modal stiffness, and named material points. Every
-inertia invariant of THEORY.md section 2 is a bilinear form of fields over the
+inertia invariant of docs/theory.md section 2 is a bilinear form of fields over the
 nodes with that mass form::
 
     integral(f . g dm) = sum_pq mass_form[p, q] * f_p . g_q
