@@ -18,7 +18,7 @@ from .kinematics import kin_step, motion_function, quat_matrix, quat_rate, rodri
 from .loops import loop_function, loop_rows
 from .model import CasadiModel, Layout
 from .outputs import output_expressions
-from .system import coordinates, parameter_layout, scatter, select
+from .system import ROOT_POINT, coordinates, parameter_layout, scatter, select
 
 EXPAND_LIMIT = 1000  # dense flops of the assembly (sum over bodies of rows * n_u^2) up to which it is inlined to SX
 
@@ -115,7 +115,6 @@ class Assembler:
         else:   # fixed
             s, sd, scols = ca.MX(0, 1), ca.MX(0, 1), []
         ptv = ca.MX(ca.DM(j.at)) if parent is None else self.point_vec(parent, j.at)
-        from .system import ROOT_POINT
         child = (eta, etad, self.point_vec(sb, ROOT_POINT)) if rooted else (ca.MX(0, 1),) * 3
         R, A, w, g, X, L, gl = self.kin_cache[key](Rp, Ap, wp, gp, ep, edp, s, sd, ptv, *child)
         # columns of (etadot_p, sdot, etadot_c): the parent's modal speeds, the joint speeds, and (rooted
@@ -324,11 +323,10 @@ class Assembler:
         core = ca.Function("links", [self.t, self.x, self.p], parts)
         t, x, p = ca.SX.sym("t"), ca.SX.sym("x", self.nq + self.nu), ca.SX.sym("p", len(self.layout))
         out = core(t, x, p)
-        links = [Link(lk[0], lk[1], *out[4 + 6 * i:4 + 6 * i + 5], out[4 + 6 * i + 5])
-                 for i, lk in enumerate(self.links)]
-        for lk in links:
-            if lk.parent is None:
-                lk.Phi = None
+        links = []
+        for i, (parent, own, *_) in enumerate(self.links):
+            M, f, H, Phi, c, tau = out[4 + 6 * i:4 + 6 * i + 6]
+            links.append(Link(parent, own, M, f, H, Phi if parent is not None else None, c, tau))
         qdot, B, bias, stab = out[:4]
         udot, lam = solve(links, self.nu, B, bias, stab)
         explicit = ca.Function(f"{self.name}_recursive", [t, x, p], [ca.vertcat(udot, lam), qdot], ["t", "x", "p"],

@@ -295,9 +295,13 @@ def derive(prep: Prepared) -> dict:
     return out
 
 
-def describe_bodies(prep: Prepared) -> str:
-    """One line about every body: name, frame, modes (for progress lines)."""
-    return "; ".join(f"{pt.spec.name}: {pt.structure.frame} frame, {pt.structure.n_modes} modes" for pt in prep.parts)
+def describe_bodies(prep: Prepared) -> list[str]:
+    """One line per body: name, source, joint, frame, modes (for progress lines)."""
+    from .system import joints
+    js = joints(prep.scene)
+    return [f"body {pt.spec.name}: {pt.spec.source_type}, {js[pt.spec.name].type} joint on "
+            f"{js[pt.spec.name].parent}, {pt.structure.frame} frame, {pt.structure.n_modes} modes"
+            for pt in prep.parts]
 
 
 def equation_counts(prep: Prepared, eqs: dict) -> dict:
@@ -323,7 +327,8 @@ def generate(prep: Prepared, directory: Path, progress=None, eqs=None):
     timings = {}
     tic = time.perf_counter()
     if eqs is None:
-        say(f"deriving equations with sympy ({describe_bodies(prep)})")
+        say(f"deriving equations with sympy ({len(prep.parts)} bodies, {len(set(pt.structure for pt in prep.parts))} "
+            "structures)")
         eqs = derive(prep)
     timings["derive_s"] = time.perf_counter() - tic
     tic = time.perf_counter()

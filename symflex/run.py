@@ -15,7 +15,7 @@ import numpy as np
 from .codegen import write_atomic
 from .initial import consistent_x0 as _consistent, initial_state
 from .model import Layout
-from .pipeline import Build, Prepared, build, parameter_vector, prepare
+from .pipeline import Build, Prepared, build, describe_bodies, parameter_vector, prepare
 from .scene import Scene
 from .simulate import LoadedModel, Options, SimulationResult, integrate
 
@@ -79,7 +79,7 @@ def run_scene(scene: Scene, out: Path | None = None, cache: Path | None = None, 
     say = progress or (lambda msg: None)
     tic = time.perf_counter()
     prep = prepare(scene)
-    for line in describe(prep):
+    for line in describe_bodies(prep):
         say(line)
     b = build(prep, cache, say)
     say(f"integrating {scene.simulation.t_end:g} s with {scene.simulation.integrator}")
@@ -133,15 +133,6 @@ def effects_summary(prep: Prepared) -> dict:
     if prep.effects is not None:
         return prep.effects.to_dict()
     return {"mode": prep.scene.effects.mode, "bodies": {k: v.to_dict() for k, v in prep.body_effects.items()}}
-
-
-def describe(prep: Prepared) -> list[str]:
-    """One progress line per body: name, source, joint, frame, modes."""
-    from .system import joints
-    js = joints(prep.scene)
-    return [f"body {pt.spec.name}: {pt.spec.source_type}, {js[pt.spec.name].type} joint on "
-            f"{js[pt.spec.name].parent}, {pt.structure.frame} frame, {pt.structure.n_modes} modes"
-            for pt in prep.parts]
 
 
 def results_csv(res: SimulationResult) -> str:
