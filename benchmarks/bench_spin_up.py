@@ -97,7 +97,7 @@ def main():
         sol = solve_ivp(rhs, (0, grid[-1]), x0, method="RK45", rtol=1e-6, atol=1e-8, t_eval=grid)
         base_t.append(time.perf_counter() - tic)
     base = statistics.median(base_t)
-    tip_base = np.array([float(fo(t, x, p)[i_tip]) for t, x in zip(sol.t, sol.y.T)])
+    tip_base = np.array([float(fo(t, x, p, [])[i_tip]) for t, x in zip(sol.t, sol.y.T)])
     err_base = np.abs(tip_base - tip_ref).max()
 
     rows = [("scipy RK45 + Python calls (baseline)", "1e-6", sol.nfev, base, err_base, sol.nfev * cost["ode"])]

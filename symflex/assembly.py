@@ -13,10 +13,11 @@ import casadi as ca
 
 from . import expr as ex
 from .bodyfn import body_function
-from .functions import BAUMGARTE, equation_functions, output_function, sized_jacobian
+from .functions import BAUMGARTE, equation_functions, full_jacobian, output_function, output_jacobian, rk4_step, \
+    sized_jacobian
 from .kinematics import kin_step, motion_function, quat_matrix, quat_rate, rodrigues
 from .loops import loop_function, loop_rows
-from .model import CasadiModel, Layout
+from .model import CasadiModel, FrozenEntry, Layout
 from .outputs import output_expressions
 from .system import ROOT_POINT, coordinates, parameter_layout, scatter, select
 
@@ -35,6 +36,8 @@ class Assembler:
         self.nq, self.nu, self.ns = len(self.co.x_q), len(self.co.x_u), len(self.co.presc)
         self.ncol = self.nu + self.ns
         self.t, self.x, self.p = ca.MX.sym("t"), ca.MX.sym("x", self.nq + self.nu), ca.MX.sym("p", len(self.layout))
+        self.n_in = len(scene.inputs)
+        self.ui = ca.MX.sym("u", self.n_in)               # the control inputs (scene_inputs)
         self.nl_loops = sum(loop_rows(lp, self.planar) for lp in scene.loops)
         self.tis_axes = {sb.name: tuple(sb.equations.structure.constraint_axes) for sb in self.bodies}
         self.nl = self.nl_loops + sum(len(a) for a in self.tis_axes.values())
@@ -56,6 +59,7 @@ class Assembler:
                                  ca.MX(0, 1), ca.MX(6, self.ncol), ca.MX(0, self.ncol))}
         self.kin_cache, self.body_cache = {}, {}
         self.pvals = {k: self.p[self.layout.parameter(k)] for k in scene.parameters}
+        self.pvals.update({inp.name: self.ui[k] for k, inp in enumerate(scene.inputs)})
 
     # -- inputs ---------------------------------------------------------------------------------
     def pslice(self, idx):
@@ -67,24 +71,30 @@ class Assembler:
     def by_name(self, name):
         return next(sb for sb in self.bodies if sb.name == name)
 
-    def _prescribed(self):
-        """The prescribed joint coordinates s(t), their rates and accelerations (SX of t and p)."""
-        ts, ps = ca.SX.sym("t"), ca.SX.sym("p", len(self.layout))
+    def _sx_env(self):
+        """(t, u, p) as SX symbols and the names expressions may use bound to them."""
+        ts, us, ps = ca.SX.sym("t"), ca.SX.sym("u", self.n_in), ca.SX.sym("p", len(self.layout))
         pv = {k: ps[self.layout.parameter(k)] for k in self.scene.parameters}
+        pv.update({inp.name: us[k] for k, inp in enumerate(self.scene.inputs)})
+        return ts, us, ps, pv
+
+    def _prescribed(self):
+        """The prescribed joint coordinates s(t), their rates and accelerations (SX of t, u and p; the inputs
+        are held over a step, so the rates are partial derivatives in t)."""
+        ts, us, ps, pv = self._sx_env()
         pv["t"] = ts
         sv = ca.vertcat(*[ex.to_casadi(sb.joint.value, pv) for sb in self.co.presc]) if self.ns else ca.SX(0, 1)
         svd = ca.jacobian(sv, ts)
-        fn = ca.Function("presc", [ts, ps], [ca.densify(sv), ca.densify(svd), ca.densify(ca.jacobian(svd, ts))])
-        self.s_all, self.sd_all, self.sdd_all = fn(self.t, self.p)
+        fn = ca.Function("presc", [ts, ps, us], [ca.densify(sv), ca.densify(svd), ca.densify(ca.jacobian(svd, ts))])
+        self.s_all, self.sd_all, self.sdd_all = fn(self.t, self.p, self.ui)
 
     # -- bodies ---------------------------------------------------------------------------------
     def _root_state(self, sb, d):
         """(R, A, w, g, J6, None) of a body on a root joint: free (3-D or planar) or a prescribed motion."""
         j = sb.joint
         if j.type == "motion":
-            ts, ps = ca.SX.sym("t"), ca.SX.sym("p", len(self.layout))
-            pv = {k: ps[self.layout.parameter(k)] for k in self.scene.parameters}
-            R, A, w, g = motion_function(j.value, self.planar, pv, ts, ps)(self.t, self.p)
+            ts, us, ps, pv = self._sx_env()
+            R, A, w, g = motion_function(j.value, self.planar, pv, ts, ps, us)(self.t, self.p, self.ui)
             return R, A, w, g, ca.MX(6, self.ncol), None
         qs, us = self.q[d["q"]], self.u[d["u"]]
         if self.planar:
@@ -143,7 +153,7 @@ class Assembler:
         gb = ca.vertcat(g[self.kept], ca.MX.zeros(sb.n))
         Ju, Js = Jb[:, :self.nu], Jb[:, self.nu:]
         gs = gb + (Js @ self.sdd_all if self.ns else 0)
-        args = [self.t, w, eta, etad, R, A, self.pslice(self.layout.body_block(sb.name)), self.p]
+        args = [self.t, w, eta, etad, R, A, self.pslice(self.layout.body_block(sb.name)), self.p, self.ui]
         if sb.name in self.probe:
             args.append(Ju @ self.acc + gs)
         outs = self._body_fn(sb)(*args)
@@ -276,22 +286,23 @@ class Assembler:
         ys, y_names = output_expressions(self)
         yv = ca.vertcat(*ys) if ys else ca.MX(0, 1)
         terms = ca.vertcat(*self.terms) if self.terms else ca.MX(0, 1)
-        t, x, p, acc_all, wdot, Mw = self.t, self.x, self.p, self.acc_all, self.wdot, self.Mw
+        t, x, u, p, acc_all, wdot, Mw = self.t, self.x, self.ui, self.p, self.acc_all, self.wdot, self.Mw
         qdot0, B0, bias0, stab0 = qdot, B, bias, stab
         M, f = self.M, self.f
         phi, phid, B_loops, h_t, B_t = self.phi, self.phid, self.B_loops, self.h_t, self.B_t
         if self._inline():   # one SX expression graph: exact Jacobians, fastest evaluation
             parts = [M, f, qdot, B, bias, stab, phi, phid, yv, B_loops, h_t, B_t, terms]
-            core = ca.Function("core", [t, x, p, acc_all], parts)
+            core = ca.Function("core", [t, x, p, u, acc_all], parts)
             t, x, p = ca.SX.sym("t"), ca.SX.sym("x", self.nq + self.nu), ca.SX.sym("p", len(self.layout))
+            u = ca.SX.sym("u", self.n_in)
             acc_all = ca.SX.sym("acc", self.nu + self.nl)
-            M, f, qdot, B, bias, stab, phi, phid, yv, B_loops, h_t, B_t, terms = core(t, x, p, acc_all)
+            M, f, qdot, B, bias, stab, phi, phid, yv, B_loops, h_t, B_t, terms = core(t, x, p, u, acc_all)
             wdot = Mw = None
         recursive = self.explicit == "recursive" or self.explicit == "auto" and not isinstance(M, ca.SX)
         explicit, dae = self._recursive(qdot0, B0, bias0, stab0) if recursive else (None, None)
         x_names = self.co.x_q + self.co.x_u
         jac = self.scene.jacobian if isinstance(M, ca.SX) else "finite_difference"
-        fns, z_names, mx = equation_functions(self.name, t, x, p, qdot, M, f, B, bias, ca.vertcat(phi, h_t), None,
+        fns, z_names, mx = equation_functions(self.name, t, x, p, u, qdot, M, f, B, bias, ca.vertcat(phi, h_t), None,
                                               x_names, self._lambda_names(), jac, stab=stab,
                                               Mw=(wdot, Mw) if Mw is not None else None, explicit=explicit)
         if dae is not None and not isinstance(M, ca.SX):   # the DAE residual by the O(N) passes, flat SX
@@ -300,16 +311,23 @@ class Assembler:
             if jac_dae is not None:
                 fns["jac_dae"] = jac_dae
         if self.scene.loops:
-            fns["loops"] = ca.Function(f"{self.name}_loops", [t, x, p], [phi, phid, B_loops], ["t", "x", "p"],
-                                       ["phi", "phidot", "B"])
+            fns["loops"] = ca.Function(f"{self.name}_loops", [t, x, p, u], [phi, phid, B_loops],
+                                       ["t", "x", "p", "u"], ["phi", "phidot", "B"])
         if h_t.numel():
-            fns["tisserand_project"] = self._tisserand_project(t, x, p, h_t, B_t)
-        fns["outputs"] = output_function(self.name, t, x, p, acc_all, [yv] if ys else [], mx)
+            fns["tisserand_project"] = self._tisserand_project(t, x, p, u, h_t, B_t)
+        fns["outputs"] = output_function(self.name, t, x, p, u, acc_all, [yv] if ys else [], mx)
+        fns.update(output_jacobian(jac, fns["outputs"]))      # C, D of a linear model (symflex.linear_model)
+        if self.n_in:
+            fns["input_default"] = self._input_default()
+            fns["jac_input_default"] = full_jacobian(fns["input_default"])   # (the integrators differentiate through it)
+            fns["rk4_default"] = rk4_step(self.name, fns["ode"], self.nq + self.nu, self.n_in, len(self.layout),
+                                          default=fns["input_default"])
         if self.probe:
-            fns["terms"] = ca.Function("terms", [t, x, p, acc_all[:self.nu]], [terms])
+            fns["terms"] = ca.Function("terms", [t, x, p, u, acc_all[:self.nu]], [terms])
         n_modes = sum(sb.n for sb in self.bodies)
         layout = Layout(self._kind(), tuple(x_names), tuple(z_names), self.layout.names, tuple(y_names),
-                        self.nq, self.nu, n_modes, self.nl, self.layout)
+                        self.nq, self.nu, n_modes, self.nl, self.layout, tuple(i.name for i in self.scene.inputs),
+                        tuple(FrozenEntry(i.to_dict()) for i in self.scene.inputs))
         return CasadiModel(self.name, layout, fns)
 
     def _recursive(self, qdot, B, bias, stab):
@@ -320,21 +338,22 @@ class Assembler:
         for parent, own, Mb, fb, H, Phi, c in self.links:
             tau = ca.vertcat(*[self.Q[col] for col in own]) if own else ca.MX(0, 1)
             parts += [Mb, fb, H, Phi if Phi is not None else ca.MX(0, 0), c, tau]
-        core = ca.Function("links", [self.t, self.x, self.p], parts)
+        core = ca.Function("links", [self.t, self.x, self.p, self.ui], parts)
         t, x, p = ca.SX.sym("t"), ca.SX.sym("x", self.nq + self.nu), ca.SX.sym("p", len(self.layout))
-        out = core(t, x, p)
+        u = ca.SX.sym("u", self.n_in)
+        out = core(t, x, p, u)
         links = []
         for i, (parent, own, *_) in enumerate(self.links):
             M, f, H, Phi, c, tau = out[4 + 6 * i:4 + 6 * i + 6]
             links.append(Link(parent, own, M, f, H, Phi if parent is not None else None, c, tau))
         qdot, B, bias, stab = out[:4]
         udot, lam = solve(links, self.nu, B, bias, stab)
-        explicit = ca.Function(f"{self.name}_recursive", [t, x, p], [ca.vertcat(udot, lam), qdot], ["t", "x", "p"],
-                               ["z", "qdot"])
+        explicit = ca.Function(f"{self.name}_recursive", [t, x, p, u], [ca.vertcat(udot, lam), qdot],
+                               ["t", "x", "p", "u"], ["z", "qdot"])
         wd, lm = ca.SX.sym("wdot", self.nu), ca.SX.sym("lambda", B.shape[0])
         alg = ca.vertcat(residual(links, self.nu, wd) + B.T @ lm, B @ wd + bias + stab)
         e = ca.SX(0, 1)
-        dae = ca.Function(f"{self.name}_dae", [t, x, ca.vertcat(wd, lm), p, ca.SX.sym("u", 0)],
+        dae = ca.Function(f"{self.name}_dae", [t, x, ca.vertcat(wd, lm), p, u],
                           [ca.vertcat(qdot, wd), alg, e, e], ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
         return explicit, dae
 
@@ -347,7 +366,7 @@ class Assembler:
         names = [f"{lp.name}.lambda_{i + 1}" for lp in self.scene.loops for i in range(loop_rows(lp, self.planar))]
         return names + [f"{sb.prefix}lambda_{'xyz'[a]}" for sb in self.bodies for a in self.tis_axes[sb.name]]
 
-    def _tisserand_project(self, t, x, p, h_t, B_t):
+    def _tisserand_project(self, t, x, p, u, h_t, B_t):
         """Consistent initial rates: h is linear in the modal rates; the rotation modes (the last modes
         of each Tisserand body, frames.add_rotation_modes) take what makes it zero."""
         rot = []
@@ -357,4 +376,12 @@ class Assembler:
                 rot += cols[len(cols) - len(axes):]
         delta = -ca.solve(B_t[:, rot], h_t)
         xn = x + ca.vertcat(type(x)(self.nq, 1), scatter(rot, self.nu, delta))
-        return ca.Function(f"{self.name}_tisserand_project", [t, x, p], [xn], ["t", "x", "p"], ["x_projected"])
+        return ca.Function(f"{self.name}_tisserand_project", [t, x, p, u], [xn], ["t", "x", "p", "u"],
+                           ["x_projected"])
+
+    def _input_default(self):
+        """``<name>_input_default(t, p) -> u``: the inputs' scene defaults, used when nobody drives them."""
+        ts, _, ps, pv = self._sx_env()
+        pv["t"] = ts
+        ud = ca.vertcat(*[ca.SX(ex.to_casadi(inp.default, pv)) for inp in self.scene.inputs])
+        return ca.Function(f"{self.name}_input_default", [ts, ps], [ca.densify(ud)], ["t", "p"], ["u"])

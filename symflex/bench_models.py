@@ -21,7 +21,7 @@ from .frames import FRAMES
 from .pipeline import build, parameter_vector, prepare
 from .run import load_model
 from .scene import Scene
-from .simulate import SimulationError, SimulationResult
+from .simulate import SimulationError, SimulationResult, input_values
 from .validate import SceneError
 
 
@@ -149,7 +149,8 @@ def force_eval_time(b, prep, res: SimulationResult, n: int = N_EVAL, seed: int =
     idx = rng.integers(0, len(res.t), n)
     X = res.x[idx].T
     X = X * (1 + 1e-3 * rng.standard_normal(X.shape))
-    args = [ca.DM(res.t[idx].reshape(1, -1)), ca.DM(X), ca.DM(np.tile(p.reshape(-1, 1), (1, n)))]
+    U = input_values(model, res.t[idx], p).T
+    args = [ca.DM(res.t[idx].reshape(1, -1)), ca.DM(X), ca.DM(np.tile(p.reshape(-1, 1), (1, n))), ca.DM(U)]
     fm = f.map(n)
     fm.call(args)  # warm-up
     best = np.inf

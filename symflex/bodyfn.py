@@ -62,14 +62,14 @@ BODY_OUTPUTS = ["M", "f", "T", "U", "energy", "P", "H", "h", "Bh", "hbias"]
 def body_function(key, sb, scene, layout, probe=None) -> ca.Function:
     """SX function of one body's equations in its frame::
 
-        (t, w, eta, etadot, R, A, pb, p[, wdot]) -> (M_b, f_b, T, U, energy, P, H, h, Bh, hbias[, terms])
+        (t, w, eta, etadot, R, A, pb, p, u[, wdot]) -> (M_b, f_b, T, U, energy, P, H, h, Bh, hbias[, terms])
 
     with the linear and angular momentum P, H inertial (H about the inertial origin) and, for
     Tisserand frames, h = Gamma(eta) etadot on the constraint axes with dh/dt = Bh etaddot + hbias.
 
     ``sb`` is the :class:`symflex.system.SystemBody`; ``pb`` holds its own entries (invariants,
     damping: ``layout.body_block``), ``p`` the whole vector (scene parameters, gravity, load
-    points). ``probe(low, wdot) -> SX``, if given, adds an input ``wdot`` (the body's
+    points), ``u`` the scene's inputs (loads may use them). ``probe(low, wdot) -> SX``, if given, adds an input ``wdot`` (the body's
     accelerations) and an output ``terms`` (:mod:`symflex.prune` measures single terms with it).
     """
     eqs, name = sb.equations, sb.name
@@ -77,7 +77,9 @@ def body_function(key, sb, scene, layout, probe=None) -> ca.Function:
     block = layout.body_block(name)
     t, p, pb = ca.SX.sym("t"), ca.SX.sym("p", len(layout)), ca.SX.sym("pb", len(block))
     own = {layout.entries[i].key: pb[k] for k, i in enumerate(block) if layout.entries[i].kind == "invariant"}
+    u = ca.SX.sym("u", len(scene.inputs))
     pvals = {k: p[layout.parameter(k)] for k in scene.parameters}
+    pvals.update({inp.name: u[k] for k, inp in enumerate(scene.inputs)})
     pvals["t"] = t
     gi = layout.gravity()
     g = ca.vertcat(*[p[i] for i in gi]) if gi else ca.SX.zeros(3)
@@ -101,8 +103,8 @@ def body_function(key, sb, scene, layout, probe=None) -> ca.Function:
     energy = Tb + Ub - low(eqs.invariants.m) * ca.dot(g, R) - ca.dot(g, A @ low(eqs.first_moment))
     Pb, Hb = A @ low(eqs.linear_momentum), A @ low(eqs.angular_momentum)
     h, Bh, hb = low(eqs.constraint), low(eqs.constraint_jacobian), low(eqs.constraint_bias)
-    ins, outs = [t, w, e, ed, R, A, pb, p], [Mb, fb, Tb, Ub, energy, Pb, Hb + ca.cross(R, Pb), h, Bh, hb]
-    in_names, out_names = ["t", "w", "eta", "etadot", "R", "A", "pb", "p"], list(BODY_OUTPUTS)
+    ins, outs = [t, w, e, ed, R, A, pb, p, u], [Mb, fb, Tb, Ub, energy, Pb, Hb + ca.cross(R, Pb), h, Bh, hb]
+    in_names, out_names = ["t", "w", "eta", "etadot", "R", "A", "pb", "p", "u"], list(BODY_OUTPUTS)
     if probe is not None:
         wdot = ca.SX.sym("wdot", Mb.shape[0])
         ins.append(wdot)

@@ -32,7 +32,7 @@ def scene_expressions(scene) -> list[tuple[str, object]]:
         if j is not None and j.value is not None:
             vals = j.value if isinstance(j.value, (tuple, list)) else (j.value,)
             out += [(f"bodies[{i}].joint.value" + (f"[{k}]" if len(vals) > 1 else ""), e) for k, e in enumerate(vals)]
-    return out
+    return [(f"inputs.{i.name}.default", i.default) for i in scene.inputs] + out
 
 
 def check_expressions(scene, n: int = N_SAMPLES) -> None:
@@ -41,10 +41,14 @@ def check_expressions(scene, n: int = N_SAMPLES) -> None:
     if not exprs:
         return
     params = dict(scene.parameters)
+    names_used = set().union(*(ex.free_names(e) for _, e in exprs))
     for t in np.linspace(0.0, scene.simulation.t_end, n):
         for key, e in exprs:
             try:
-                v = ex.to_float(e, {**params, "t": float(t)})
+                # the inputs at their defaults (checked first, under their own keys: see scene_expressions)
+                env = {**params, "t": float(t)}
+                env.update({i.name: ex.to_float(i.default, env) for i in scene.inputs if i.name in names_used})
+                v = ex.to_float(e, env)
             except ex.ExpressionError as err:
                 raise SceneError(f"{key}: {err} at t = {t:g} s; the expression must be finite over the run "
                                  f"[0, {scene.simulation.t_end:g}] s") from None

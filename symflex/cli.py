@@ -8,6 +8,7 @@
     symflex sweep SCENE --set NAME=v1,v2 ...     run over a grid of scene parameters on one build
     symflex equations SCENE [--frame F|all] [--out DIR]   LaTeX of the simplified equations
     symflex modes SCENE [--out DIR]              natural frequencies about a steady motion, Campbell sweep
+    symflex linearize SCENE [--out DIR] [--time T [--from-run]]   A, B, C, D to .npz and .mat
     symflex bench SCENE --out DIR [--quick]      work-precision report, model axis, recommendation
     symflex prune SCENE [--tol 1e-3] [--out DIR] drop the terms that stay small along the motion, re-run, compare
 """
@@ -119,6 +120,13 @@ def cmd_equations(args) -> int:
     print(counts_table(counts))
     for f in files:
         print(f)
+    if not args.no_pdf and not any(f.suffix == ".pdf" for f in files):
+        import shutil
+        if shutil.which("pdflatex") is None:
+            print("no LaTeX engine found (pdflatex is not on PATH): wrote the .tex only; for the PDF install "
+                  "TeX Live (Debian: apt-get install texlive-latex-base texlive-latex-extra)")
+        else:
+            print("pdflatex failed on the document (see the warning above): wrote the .tex only")
     return 0
 
 
@@ -131,6 +139,20 @@ def cmd_modes(args) -> int:
     m = r["modes"]
     for k, (f, z) in enumerate(zip(m.frequencies_hz[:scene.analysis.n_frequencies], m.damping_ratios), start=1):
         print(f"  mode {k:3d}  {f: .9g} Hz  damping ratio {z: .3g}")
+    for f in r["files"].values():
+        print(f)
+    return 0
+
+
+def cmd_linearize(args) -> int:
+    from .linear_model import run_linearize, summary_lines
+    from .scene import load_scene
+    scene = load_scene(args.scene)
+    out = Path(args.out) if args.out else Path("out") / scene.name / "linear"
+    r = run_linearize(scene, out, time=args.time, from_run=args.from_run, cache=args.cache,
+                      progress=_progress(args.quiet))
+    for line in summary_lines(r["linear"], scene.analysis.n_frequencies):
+        print(line)
     for f in r["files"].values():
         print(f)
     return 0
@@ -218,6 +240,22 @@ def build_parser() -> argparse.ArgumentParser:
     mo.add_argument("--cache", help="build cache directory")
     mo.add_argument("-q", "--quiet", action="store_true")
     mo.set_defaults(func=cmd_modes)
+    li = sub.add_parser("linearize", help="A, B, C, D about the steady motion (or a time of the run) to .npz and .mat",
+                        description="Linearize the scene about an operating point: the steady motion of `analysis` "
+                                    "(modal coordinates where the accelerations vanish, rates zero, inputs at their "
+                                    "defaults) at --time (default analysis.time, else simulation.t_end), or with "
+                                    "--from-run the state of the run at that time. Writes linear.npz and linear.mat "
+                                    "(A, B, C, D, the operating point, state/input/output names and units, the "
+                                    "method of each matrix) and prints sizes and the eigenvalues' frequencies.")
+    li.add_argument("scene")
+    li.add_argument("--out", help="output directory (default: out/<scene name>/linear)")
+    li.add_argument("--time", type=float, default=None, metavar="T",
+                    help="linearization time in s (default: analysis.time, else simulation.t_end)")
+    li.add_argument("--from-run", action="store_true",
+                    help="linearize about the run's state x(T) and inputs u(T) instead of the steady motion")
+    li.add_argument("--cache", help="build cache directory (default: $SYMFLEX_CACHE or ~/.cache/symflex)")
+    li.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+    li.set_defaults(func=cmd_linearize)
     be = sub.add_parser("bench", help="work-precision of the integrators and cost of the model choices")
     be.add_argument("scene")
     be.add_argument("--out", required=True, help="output directory (report.md, CSV, PNG)")

@@ -84,6 +84,9 @@ def export_fmu(scene: Scene, out: Path, cache: Path | None = None, progress=None
     lay = model.layout
     if not lay.x:
         raise BuildError("symflex fmu: the scene has no states (everything is prescribed); nothing to integrate")
+    if lay.u:
+        raise BuildError(f"symflex fmu: the scene has inputs ({', '.join(lay.u)}); FMU input variables are not "
+                         "exported yet: remove `inputs` (write their defaults into the expressions) to export")
     name = b.manifest.name
     p = parameter_vector(prep, lay)
     x0 = consistent_x0(prep, model, p)

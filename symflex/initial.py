@@ -75,5 +75,6 @@ def consistent_x0(model, scene, x0: np.ndarray, p: np.ndarray) -> np.ndarray:
     rotation-mode rates, the loop closure fitted (:func:`symflex.loops.fit_loops`)."""
     from .loops import fit_loops
     if any(b.frame == "tisserand" for b in scene.bodies):
-        x0 = np.array(model.function("tisserand_project")(0.0, x0, p)).ravel()
-    return fit_loops(model.function("loops") if scene.loops else None, model.layout, scene, x0, p)
+        x0 = np.array(model.function("tisserand_project")(0.0, x0, p, model.u_or_default(0.0, p))).ravel()
+    return fit_loops(model.function("loops") if scene.loops else None, model.layout, scene, x0, p,
+                     u=model.u_or_default(0.0, p))

@@ -153,11 +153,12 @@ def kin_step(key, j, n_p: int, second: int = 0, n_c: int = 0, second_c: int = 0,
                         "point_c"], ["R", "A", "w", "g", "X", "L", "g_local"])
 
 
-def motion_function(motion, planar: bool, params: dict, t, p) -> ca.Function:
-    """The prescribed frame motion as an SX function (t, p) -> (R, A, w, g): position, orientation,
+def motion_function(motion, planar: bool, params: dict, t, p, u) -> ca.Function:
+    """The prescribed frame motion as an SX function (t, p, u) -> (R, A, w, g): position, orientation,
     body-frame velocities (v, omega) and their time derivative (the frame's quasi-accelerations).
 
-    ``params`` maps scene parameter names to their SX entries of ``p``."""
+    ``params`` maps scene parameter and input names to their SX entries of ``p`` and ``u``; inputs
+    are held over a step, so the rates are the partial derivatives in t."""
     pv = dict(params, t=t)
     R = ca.vertcat(*[ex.to_casadi(e, pv) for e in motion.position])
     th = ex.to_casadi(motion.angle, pv)
@@ -169,5 +170,5 @@ def motion_function(motion, planar: bool, params: dict, t, p) -> ca.Function:
     acc = ca.vertcat(ca.jacobian(v, t), k * ca.jacobian(thd, t))
     if planar and abs(motion.axis[2]) != 1.0:
         raise ValueError("motion.axis: a planar scene rotates about z, got " + str(list(motion.axis)))
-    return ca.Function("motion", [t, p], [ca.densify(R), ca.densify(A), ca.densify(ca.vertcat(v, om)),
-                                          ca.densify(acc)], ["t", "p"], ["R", "A", "w", "g"])
+    return ca.Function("motion", [t, p, u], [ca.densify(R), ca.densify(A), ca.densify(ca.vertcat(v, om)),
+                                             ca.densify(acc)], ["t", "p", "u"], ["R", "A", "w", "g"])

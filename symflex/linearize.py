@@ -45,14 +45,15 @@ def equilibrium(model, t: float, x0: np.ndarray, p: np.ndarray, iters: int = 30)
     x[w_eta] = 0.0
     ode = model.function("ode")
     jac = ode.jacobian()
+    u = model.u_or_default(t, p)
     idx_q = np.arange(x.size)[q_eta]
     idx_a = np.arange(x.size)[w_eta][: idx_q.size]
     for _ in range(iters):
-        xdot = np.array(ode(t, x, np.zeros(0), p, np.zeros(0))[0]).ravel()
+        xdot = np.array(ode(t, x, np.zeros(0), p, u)[0]).ravel()
         r = xdot[idx_a]
         if np.abs(r).max(initial=0.0) < 1e-12 * max(1.0, np.abs(xdot).max()):
             break
-        J = np.array(jac(t, x, np.zeros(0), p, np.zeros(0), 0, 0, 0, 0)[1])
+        J = np.array(jac(t, x, np.zeros(0), p, u, 0, 0, 0, 0)[1])
         x[idx_q] -= np.linalg.solve(J[np.ix_(idx_a, idx_q)], r)
     return x
 
@@ -67,7 +68,7 @@ def linear_modes(prep: Prepared, b: Build, t: float | None = None, parameters: d
     t = scene.simulation.t_end if t is None else float(t)
     x = equilibrium(model, t, initial_x(scene, lay), p)
     jac = model.function("ode").jacobian()
-    A = np.array(jac(t, x, np.zeros(0), p, np.zeros(0), 0, 0, 0, 0)[1])
+    A = np.array(jac(t, x, np.zeros(0), p, model.u_or_default(t, p), 0, 0, 0, 0)[1])
     ev = np.linalg.eigvals(A)
     osc = ev[ev.imag > 1e-9 * max(1.0, np.abs(ev).max())]
     mag = np.abs(osc)

@@ -61,7 +61,7 @@ def loop_rows(lp, planar: bool) -> int:
 
 
 def fit_loops(loops_fn, layout, scene, x0: np.ndarray, p: np.ndarray, t0: float = 0.0,
-              tol: float = 1e-12, max_iter: int = 50) -> np.ndarray:
+              tol: float = 1e-12, max_iter: int = 50, u=None) -> np.ndarray:
     """Make the initial state satisfy the loop-closure constraints phi = 0 and phidot = 0.
 
     Positions: Gauss-Newton with minimum-norm steps on the free joint coordinates (revolute and
@@ -85,7 +85,7 @@ def fit_loops(loops_fn, layout, scene, x0: np.ndarray, p: np.ndarray, t0: float 
     cols = [c for _, c in pos]
 
     def ev():
-        return (np.array(v) for v in loops_fn(t0, x, p))
+        return (np.array(v) for v in loops_fn(t0, x, p, np.zeros(0) if u is None else u))
 
     for _ in range(max_iter):
         phi, _, B = ev()

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -26,6 +27,7 @@ import numpy as np
 from .codegen import write_atomic
 from .pipeline import Prepared, build, content_digest, derive, prepare
 from .run import load_model, simulate_scene
+from .simulate import input_values
 from .scene import Scene
 
 log = logging.getLogger(__name__)
@@ -33,18 +35,40 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class Term:
-    key: str          # symflex.equations.term_key
+    key: str          # report_key: the entry as symflex.latex.entry_name numbers it (1-based), then the term
     row: int          # row of the equations (index into the generalized velocities)
     col: int | None   # mass-matrix column (None: a forcing term)
     expr: object      # the sympy term
     load: bool        # contains an applied load symbol, or a diagonal mass-matrix term: never dropped
 
 
+def report_key(i: int, j: int | None, term) -> str:
+    """The name of one additive term in the report: its entry numbered as the LaTeX of ``symflex equations``
+    numbers it (``M_{i,j}``, ``f_{i}``, 1-based; :func:`symflex.latex.entry_name`), then the term."""
+    import sympy as sp
+
+    from .latex import entry_name
+    return f"{entry_name(i + 1, None if j is None else j + 1)}:{sp.sstr(term)}"
+
+
+_REPORT_KEY = re.compile(r"^(?:M_\{(\d+),(\d+)\}|f_\{(\d+)\}):(.*)$", re.S)
+
+
+def structure_key(key: str) -> str:
+    """The key :func:`symflex.equations.term_key` gives the term a report key names (0-based, as
+    ``Structure.pruned`` holds them); other keys are returned unchanged."""
+    m = _REPORT_KEY.match(key)
+    if not m:
+        return key
+    i, j, r, term = m.groups()
+    where = f"f{int(r) - 1}" if r else f"M{int(i) - 1},{int(j) - 1}"
+    return f"{where}:{term}"
+
+
 def equation_terms(eqs) -> list[Term]:
     """Every additive term of the mass matrix (upper triangle) and of the forcing."""
     import sympy as sp
 
-    from .equations import term_key
     loads = set(eqs.loads)
     out = []
     M, f = eqs.mass_matrix, eqs.forcing
@@ -52,10 +76,10 @@ def equation_terms(eqs) -> list[Term]:
         for j in range(i, M.shape[1]):
             if M[i, j] != 0:
                 # the diagonal keeps M regular (a quasi-static mode has small inertia, but needs it)
-                out += [Term(term_key("M", i, j, a), i, j, a, i == j) for a in sp.Add.make_args(M[i, j])]
+                out += [Term(report_key(i, j, a), i, j, a, i == j) for a in sp.Add.make_args(M[i, j])]
     for i in range(f.shape[0]):
         if f[i] != 0:
-            out += [Term(term_key("f", i, None, a), i, None, a, bool(a.free_symbols & loads))
+            out += [Term(report_key(i, None, a), i, None, a, bool(a.free_symbols & loads))
                     for a in sp.Add.make_args(f[i])]
     return out
 
@@ -85,8 +109,9 @@ def term_values(prep: Prepared, eqs, terms, result, model) -> tuple[np.ndarray, 
     p = parameter_vector(prep, model.layout)
     N = len(result.t)
     nw = model.layout.n_w
-    Z = np.array(model.function("accel").map(N)(result.t.reshape(1, -1), result.x.T, ca.DM(p)))
-    V = np.array(fn.map(N)(result.t.reshape(1, -1), result.x.T, ca.DM(p), Z[:nw, :]))
+    U = input_values(model, result.t, p).T
+    Z = np.array(model.function("accel").map(N)(result.t.reshape(1, -1), result.x.T, ca.DM(p), U))
+    V = np.array(fn.map(N)(result.t.reshape(1, -1), result.x.T, ca.DM(p), U, Z[:nw, :]))
     return V, entries
 
 
@@ -106,7 +131,7 @@ def choose(terms, V, entries, tol: float) -> tuple[set, list]:
 def pruned_prepared(prep: Prepared, keys) -> Prepared:
     """``prep`` with the terms ``keys`` removed from its equations (and its own content hash)."""
     part = prep.parts[0]
-    st = replace(part.structure, pruned=frozenset(keys))
+    st = replace(part.structure, pruned=frozenset(structure_key(k) for k in keys))
     return replace(prep, parts=(replace(part, structure=st),), digest=content_digest(prep.scene, [st]))
 
 
@@ -139,7 +164,8 @@ def output_errors(full, other) -> dict:
 def _samples(model, result, p):
     """(t, x, z, p) columns along the trajectory, z the consistent accelerations."""
     N = len(result.t)
-    Z = np.array(model.function("accel").map(N)(result.t.reshape(1, -1), result.x.T, ca.DM(p)))
+    U = input_values(model, result.t, p).T
+    Z = np.array(model.function("accel").map(N)(result.t.reshape(1, -1), result.x.T, ca.DM(p), U))
     return result.t, result.x, Z.T
 
 
@@ -205,7 +231,7 @@ def _instructions(b) -> int:
 def prune_scene(scene: Scene, tol: float = 1e-3, out: Path | None = None, cache: Path | None = None,
                 progress=None) -> dict:
     """Everything ``symflex prune`` does, as one call; returns the report (also written to ``out``)."""
-    from .latex import COUNT_KEYS, frame_context
+    from .latex import frame_context
     from .pipeline import parameter_vector
     if scene.jointed:
         raise ValueError("prune: jointed scenes are not supported yet (one body only)")
@@ -260,12 +286,11 @@ def prune_scene(scene: Scene, tol: float = 1e-3, out: Path | None = None, cache:
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        from .codegen import _env
+        from .latex import document
         ctx_full, ctx_pruned = frame_context(eqs), frame_context(eqs2)
         ctx_full["frame"] = f"{ctx_full['frame']} (full)"
         ctx_pruned["frame"] = f"{ctx_pruned['frame']} (pruned, tol {tol:g})"
-        tex = _env().get_template("equations.tex.j2").render(scene=scene.name, frames=[ctx_full, ctx_pruned],
-                                                             count_keys=COUNT_KEYS)
+        tex = document(scene.name, [ctx_full, ctx_pruned])
         files = {"json": out / "prune.json", "tex": out / "equations_pruned.tex"}
         write_atomic(files["tex"], tex)
         report["files"] = {k: str(v) for k, v in files.items()}

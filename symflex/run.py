@@ -12,12 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .codegen import write_atomic
+from .codegen import atomic_output
 from .initial import consistent_x0 as _consistent, initial_state
 from .model import Layout
 from .pipeline import Build, Prepared, build, describe_bodies, parameter_vector, prepare
 from .scene import Scene
-from .simulate import LoadedModel, Options, SimulationResult, integrate
+from .outdir import RunOutput
+from .ranges import check_ranges
+from .simulate import LoadedModel, Options, SimulationError, SimulationResult, integrate
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +64,9 @@ def consistent_x0(prep: Prepared, model: LoadedModel, p: np.ndarray) -> np.ndarr
     return _consistent(model, prep.scene, initial_x(prep.scene, model.layout), p)
 
 
-def simulate_scene(prep: Prepared, b: Build, options: Options | None = None, x0=None) -> SimulationResult:
+def simulate_scene(prep: Prepared, b: Build, options: Options | None = None, x0=None, u=None) -> SimulationResult:
+    """Simulate a built scene over its output grid; ``u`` as for :func:`symflex.simulate.integrate` (None:
+    the inputs follow their scene defaults)."""
     sim = prep.scene.simulation
     options = options or Options(sim.integrator, sim.rtol, sim.atol, sim.rk_steps, sim.max_num_steps)
     model = load_model(b)
@@ -70,12 +74,28 @@ def simulate_scene(prep: Prepared, b: Build, options: Options | None = None, x0=
     if x0 is None:
         x0 = consistent_x0(prep, model, p)
     grid = np.linspace(0.0, sim.t_end, sim.n_output)
-    return integrate(model, x0, p, grid, options)
+    return integrate(model, x0, p, grid, options, u=u)
 
 
 def run_scene(scene: Scene, out: Path | None = None, cache: Path | None = None, progress=None,
               plot: bool = True) -> RunResult:
-    """Everything ``symflex run`` does, as one call."""
+    """Everything ``symflex run`` does, as one call.
+
+    ``out`` is checked first (symflex.outdir: it must be a writable directory), the files are written
+    into a private staging directory and published together at the end. A failed integration, or a
+    physically impossible result (symflex.ranges), writes ``results.partial.csv`` (the trajectory up
+    to the failure) and ``summary.json`` with ``"status": "failed"``, then raises SimulationError
+    with the reason in words (symflex.failure.explain); warnings go into ``summary["warnings"]``.
+    """
+    stage = RunOutput(out) if out is not None else None
+    try:
+        return _run_scene(scene, stage, cache, progress, plot)
+    finally:
+        if stage is not None:
+            stage.discard()
+
+
+def _run_scene(scene: Scene, stage, cache, progress, plot: bool) -> RunResult:
     say = progress or (lambda msg: None)
     tic = time.perf_counter()
     prep = prepare(scene)
@@ -83,33 +103,63 @@ def run_scene(scene: Scene, out: Path | None = None, cache: Path | None = None, 
         say(line)
     b = build(prep, cache, say)
     say(f"integrating {scene.simulation.t_end:g} s with {scene.simulation.integrator}")
-    res = simulate_scene(prep, b)
+    try:
+        res = simulate_scene(prep, b)
+    except SimulationError as e:
+        raise _failed(stage, prep, e) from None
+    warnings, impossible = check_ranges(prep, res)
+    if impossible is not None:
+        k = int(np.searchsorted(res.t, impossible[1]))     # the output times before the impossible one
+        raise _failed(stage, prep, SimulationError(impossible[0], SimulationResult(
+            res.t[:k], res.x[:k], res.y[:k], res.layout, res.stats) if k else None)) from None
+    for w in warnings:
+        log.warning("%s", w)
+        say(f"warning: {w}")
     counts = json.loads(json.dumps(b.manifest.counts, default=dict))   # plain dicts (the manifest's are frozen)
     summary = {
-        "scene": scene.name, "bodies": body_summaries(prep, counts),
+        "scene": scene.name, "status": "ok", "warnings": warnings, "bodies": body_summaries(prep, counts),
         "n_bodies": len(prep.parts), "n_modes": sum(pt.structure.n_modes for pt in prep.parts),
         "build": {"directory": str(b.directory), "reused": b.reused, "digest": prep.digest},
         "timings_s": dict(prep.timings, **b.timings, integrate_s=res.stats.get("wall_time_s")),
         "integrator": res.stats, "counts": counts.get("total", counts),
         "effects": effects_summary(prep),
+        "inputs": {i.name: dict(i.to_dict(), default=i.default_text) for i in scene.inputs},
         "outputs": {nm: {"final": float(res.y[-1, i]), "min": float(res.y[:, i].min()), "max": float(res.y[:, i].max())}
                     for i, nm in enumerate(res.layout.y)},
     }
     files = {}
-    if out is not None:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        files["csv"] = out / "results.csv"
-        write_atomic(files["csv"], results_csv(res))
+    if stage is not None:
+        stage.write("results.csv", results_csv(res))
         if plot:
-            files["png"] = out / "outputs.png"
-            plot_outputs(res, files["png"], title=scene.name)
+            plot_outputs(res, stage.path("outputs.png"), title=scene.name)
         summary["timings_s"]["total_s"] = time.perf_counter() - tic
-        files["summary"] = out / "summary.json"
-        write_atomic(files["summary"], json.dumps(summary, indent=2, sort_keys=True) + "\n")
+        stage.write("summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
+        done = stage.publish()
+        files = {key: done[name] for key, name in (("csv", "results.csv"), ("png", "outputs.png"),
+                                                   ("summary", "summary.json")) if name in done}
     else:
         summary["timings_s"]["total_s"] = time.perf_counter() - tic
     return RunResult(prep, b, res, summary, files)
+
+
+def _failed(stage, prep: Prepared, err: SimulationError) -> SimulationError:
+    """A failed run: the reason in words; with an output directory, ``results.partial.csv`` (the
+    trajectory up to the failure) and ``summary.json`` (``"status": "failed"``), published."""
+    from .failure import explain
+    reason = explain(err, prep)
+    part = err.partial
+    reached = float(part.t[-1]) if part is not None and len(part.t) else None
+    summary = {"scene": prep.scene.name, "status": "failed", "warnings": [],
+               "failure": {"reason": reason, "time_reached_s": reached, "t_end_s": prep.scene.simulation.t_end,
+                           "partial_rows": 0 if part is None else len(part.t)}}
+    if stage is not None:
+        if part is not None and len(part.t):
+            stage.write("results.partial.csv", results_csv(part))
+        stage.write("summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
+        done = stage.publish()
+        if "results.partial.csv" in done:
+            reason += f" The trajectory up to t = {reached:.6g} s is in {done['results.partial.csv']}."
+    return SimulationError(reason, part)
 
 
 def body_summaries(prep: Prepared, counts: dict | None = None) -> dict:
@@ -160,6 +210,5 @@ def plot_outputs(res: SimulationResult, path: Path, title: str = "") -> None:
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(title)
     fig.tight_layout()
-    tmp = Path(path).with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    tmp.replace(path)
+    with atomic_output(Path(path), suffix=".png") as tmp:     # a private name: concurrent plots never meet
+        fig.savefig(tmp, dpi=110)

@@ -19,9 +19,12 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
+
 from .effects import EffectsSpec
 from .expr import FUNCTIONS, Num
 from .scene_bodies import check_tree, parse_body, parse_loops
+from .scene_inputs import Input, parse_inputs
 from .scene_sections import (parse_analysis, parse_effects_keys, parse_initial, parse_load, parse_motion,
                              parse_outputs, parse_simulation)
 from .scene_types import (COMPONENTS, INTEGRATORS, JOINT_OUTPUTS, JOINTS, LOOPS, OUTPUT_KINDS, SOURCES, Analysis,
@@ -31,7 +34,7 @@ from .validate import Reader, SceneError, _show
 
 __all__ = ["SOURCES", "JOINTS", "LOOPS", "INTEGRATORS", "OUTPUT_KINDS", "JOINT_OUTPUTS", "COMPONENTS",
            "Joint", "Loop", "BodySpec", "Motion", "Initial", "Load", "Output", "Simulation", "Analysis", "Scene",
-           "EffectsSpec", "SceneError", "load_scene", "parse_scene"]
+           "EffectsSpec", "Input", "SceneError", "load_scene", "parse_scene"]
 
 _PARAM_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*", re.ASCII)
 _RESERVED = ("t", "pi", "and", "or", *FUNCTIONS)
@@ -56,13 +59,17 @@ def load_scene(path: str | Path) -> Scene:
         If the file cannot be read, is not UTF-8 text, or is not a valid scene.
     """
     path = Path(path)
+    shown = str(path) if len(str(path)) <= 200 else f"{str(path)[:60]}... ({len(str(path))} characters)"
     try:
+        if path.is_file() and path.stat().st_size > 1_000_000:
+            raise SceneError(f"<scene>: file too large (> 1 MB): {shown}")
         text = path.read_text(encoding="utf-8")
     except OSError as e:
-        raise SceneError(f"{path}: cannot read scene file ({e.strerror})") from None
-    except UnicodeDecodeError as e:
-        raise SceneError(f"{path}: not a UTF-8 text file (byte {e.start}), "
-                         f"got {_show(e.object[e.start:e.start + 8])}") from None
+        raise SceneError(f"<scene>: cannot read scene file {shown} ({e.strerror or e})") from None
+    except (UnicodeDecodeError, ValueError) as e:   # ValueError: a NUL byte in the path
+        where = f"byte {e.start}, got {_show(e.object[e.start:e.start + 8])}" if isinstance(
+            e, UnicodeDecodeError) else str(e)
+        raise SceneError(f"<scene>: {shown}: not a UTF-8 text file ({where})") from None
     return parse_scene(text, path.parent, default_name=path.stem)
 
 
@@ -104,6 +111,39 @@ def _check_planar(data: dict, gravity: tuple, motion: Motion, loads: tuple) -> N
                                  f"only, so this component must be 0, got {_show(data['loads'][i]['value'][j])}")
 
 
+def _check_rigid(bodies, planar: bool) -> None:
+    """Rigid bodies: in a planar scene every point lies in the xy plane and only Izz acts (so only Izz may
+    be given); in 3-D the principal moments satisfy the triangle inequality (I_a <= I_b + I_c)."""
+    for i, b in enumerate(bodies):
+        if b.source_type != "rigid":
+            continue
+        key, src = f"bodies[{i}].rigid", b.source
+        I = np.asarray(src["inertia"], dtype=float)
+        if planar:
+            pts = [("com", src["com"])] + [(f"points.{k}", v) for k, v in src["points"].items()]
+            for name, v in pts:
+                if v[2] != 0:
+                    raise SceneError(f"{key}.{name}[2]: a planar scene keeps its bodies in the xy plane, so this "
+                                     f"must be 0, got {v[2]:g}")
+            off = [(a, c) for a in range(3) for c in range(3) if (a, c) != (2, 2) and I[a, c] != 0]
+            if off:
+                a, c = off[0]
+                raise SceneError(f"{key}.inertia: a planar scene turns its bodies about z only, so only Izz acts; "
+                                 f"give [0, 0, Izz] (entry [{a}][{c}] is {I[a, c]:g}, which would not be used "
+                                 "consistently)")
+            continue
+        if np.abs(I - I.T).max() > 1e-12 * max(np.abs(I).max(), 1e-300):
+            raise SceneError(f"{key}.inertia: must be symmetric, got {I.tolist()}")
+        ev = np.linalg.eigvalsh(0.5 * (I + I.T))
+        tol = 1e-9 * max(ev.max(), 0.0)
+        if ev.min() < -tol:
+            raise SceneError(f"{key}.inertia: must be positive semi-definite, got principal moments {ev.tolist()}")
+        if ev[2] > ev[0] + ev[1] + tol:
+            raise SceneError(f"{key}.inertia: the principal moments must satisfy the triangle inequality "
+                             f"(each at most the sum of the other two, as for any mass distribution), got "
+                             f"{[float(f'{e:.6g}') for e in ev]}")
+
+
 def parse_scene(text: str, directory: str | Path = ".", default_name: str = "scene") -> Scene:
     """Validate scene YAML ``text``; files it names are looked up under ``directory``.
 
@@ -132,7 +172,8 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
     r = Reader(data, "")
     name = r.string("name", default_name if default_name.isidentifier() else "scene", identifier=True)
     params = _parameters(r)
-    names = tuple(params)
+    inputs = parse_inputs(r.sub("inputs", {}), _RESERVED, params)
+    names = tuple(params) + tuple(i.name for i in inputs)     # what drives, motions and loads may use
 
     bodies = tuple(parse_body(b, directory, names) for b in r.items("bodies"))
     check_tree(bodies)
@@ -156,6 +197,7 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
     r.finish()
     if planar:
         _check_planar(data, gravity, motion, loads)
+    _check_rigid(bodies, planar)
     return Scene(name, directory, params, bodies, planar, motion, initial, gravity, loads, outputs, simulation,
                  opt_level=opt, analysis=analysis, jacobian=jac, assembly=assembly, loops=loops,
-                 loop_stabilization=stab, effects=effects, text=text)
+                 loop_stabilization=stab, effects=effects, inputs=inputs, text=text)

@@ -192,6 +192,7 @@ class Scene:
     loops: tuple = ()
     loop_stabilization: float = 20.0     # 1/s: Baumgarte, phi'' + 2a phi' + a^2 phi = 0
     effects: EffectsSpec = EffectsSpec()
+    inputs: tuple = ()                   # scene_inputs.Input, in the order of u
     text: str = field(default="", repr=False)
 
     @property

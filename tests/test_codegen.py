@@ -105,8 +105,8 @@ def test_compiled_sx_and_sympy_agree(built):
         for key in ("mass", "force", "outputs", "accel"):
             if not lay.y and key == "outputs":
                 continue
-            a = np.array(model.functions[key](t, x, p))
-            c = np.array(lib.function(key)(t, x, p))
+            a = np.array(model.functions[key](t, x, p, []))
+            c = np.array(lib.function(key)(t, x, p, []))
             scale = max(np.abs(a).max(), 1e-300)
             assert np.abs(a - c).max() <= 1e-12 * scale, (sc.name, key)
         if lay.kind in ("free3d", "planar") and not any(sc.gravity) and not sc.loads:
@@ -119,8 +119,8 @@ def test_compiled_sx_and_sympy_agree(built):
                 vals[s] = 0.0
             Msym = np.array(eqs.mass_matrix.subs(vals), dtype=float)
             fsym = np.array(eqs.forcing.subs(vals), dtype=float).ravel()
-            Mc = np.array(lib.function("mass")(t, x, p))
-            fc = np.array(lib.function("force")(t, x, p)).ravel()
+            Mc = np.array(lib.function("mass")(t, x, p, []))
+            fc = np.array(lib.function("force")(t, x, p, [])).ravel()
             assert np.abs(Msym - Mc).max() <= 1e-12 * np.abs(Mc).max()
             assert np.abs(fsym - fc).max() <= 1e-12 * max(np.abs(fc).max(), 1.0)
 
@@ -132,7 +132,7 @@ def test_dae_residual_vanishes_at_consistent_accelerations(built):
     x = _random_state(prep, lib.layout, np.random.default_rng(2))
     z = lib.consistent_z(0.3, x, p)
     alg = np.array(lib.function("dae")(0.3, x, z, p, np.zeros(0))[1]).ravel()
-    f = np.array(lib.function("force")(0.3, x, p)).ravel()
+    f = np.array(lib.function("force")(0.3, x, p, [])).ravel()
     assert np.abs(alg).max() <= 1e-10 * max(np.abs(f).max(), 1.0)
 
 
@@ -158,16 +158,32 @@ def test_generation_is_deterministic(tmp_path):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
 
 
+def casadi_pin() -> str | None:
+    """The exact CasADi version pyproject.toml pins (``casadi==X``), or None."""
+    import re
+    import tomllib
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    pins = [m.group(1) for d in deps if (m := re.fullmatch(r"\s*casadi\s*==\s*([0-9][0-9a-zA-Z.]*)\s*", d))]
+    return pins[0] if pins else None
+
+
 @pytest.mark.parametrize("example", ["two_mass", "free_beam"])
 def test_committed_generated_code_is_current(example, tmp_path):
-    """generated/<example> is what `symflex generate examples/<example>.yaml --out generated/<example>` writes."""
+    """generated/<example> is what `symflex generate examples/<example>.yaml --out generated/<example>` writes.
+
+    CasADi's code generator writes the C, so the bytes depend on its version: pyproject.toml pins the
+    version generated/ was made with, and with that version installed the regenerated files must be
+    identical. With another version installed (outside the pin) only the pin is checked."""
     import json
     committed = ROOT / "generated" / example
     man = json.loads((committed / "manifest.json").read_text())
+    assert casadi_pin() == man["casadi"], \
+        f"pyproject.toml must pin casadi=={man['casadi']}, the version generated/{example} was made with"
     if man["casadi"] != ca.__version__:
-        pytest.skip(f"generated/ was made with casadi {man['casadi']}, this is {ca.__version__}")
+        return
     prep = prepare(load_scene(ROOT / "examples" / f"{example}.yaml"))
     bundle, _, _ = generate(prep, tmp_path)
+    assert bundle.sources
     for f in bundle.sources + ("manifest.json",):
         assert (tmp_path / f).read_bytes() == (committed / f).read_bytes(), f"{f} differs: regenerate generated/"
 

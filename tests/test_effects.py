@@ -255,10 +255,17 @@ def test_the_generated_equations_hold_only_the_chosen_terms(effect, key):
     assert full.digest != off.digest
     ef, eo = derive(full)[full.structure], derive(off)[off.structure]
     assert eo.counts["forcing_ops"] < ef.counts["forcing_ops"]
-    names = {nm for nm, _ in eo.params}
+    names, full_names = {nm for nm, _ in eo.params}, {nm for nm, _ in ef.params}
+    # the invariant groups an effect removes (docs/effects.md, "switched off"); gyroscopic and
+    # centrifugal_softening drop terms only, so every invariant stays a parameter
     group = {"rigid_coupling": ("S_", "alpha_"), "inertia_variation": ("J1_", "J2_"), "coriolis_coupling": ("G_",),
-             "geometric_stiffening": ("S2_",)}.get(effect, ())
-    assert not any(nm.startswith(group) for nm in names) if group else True
+             "geometric_stiffening": ("S2_",), "gyroscopic": (), "centrifugal_softening": ()}[effect]
+    gone = {nm for nm in full_names if nm.startswith(group)} if group else set()
+    if group:
+        assert gone and gone.isdisjoint(names)  # the full model has the group, the reduced one has none of it
+        assert names <= full_names - gone       # (the geometric J2 entries go with S2 as well)
+    else:
+        assert names == full_names
 
 
 def test_default_is_all_and_keeps_the_structure_key():

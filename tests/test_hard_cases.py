@@ -48,12 +48,19 @@ def test_stiff_axial_modes_settle_on_the_spinning_rod_stretch():
     """First bending 8.4 Hz, axial modes 1.3, 3.9 and 6.5 kHz; 5 % modal damping. After the spin-up the
     tip stretch is the spinning rod's, converging with the axial modes (1: 1.5e-2, 3: 8.9e-4 relative)."""
     exact = spinning_rod_stretch(2.1e11, 7850.0, 1.0, 30.0)
-    errs = {}
+    errs, steps = {}, {}
     for n in (1, 3):
         r = run_scene(parse_scene(STIFF_AXIAL.format(n=n), ROOT / "examples"), out=None)
-        assert r.result.stats["nsteps"] < 60000           # implicit: the kHz modes do not set the step
+        steps[n] = r.result.stats["nsteps"]
         errs[n] = abs(r.result.output("tip_axial")[-1] / exact - 1)
     assert errs[3] < 2e-3 and errs[1] < 3e-2 and errs[3] < errs[1] / 5
+    # The stiffest mode is the last axial one, f_n = (2n - 1) c / 4L (clamped-free rod, c = sqrt(E/rho)):
+    # 3 axial modes make it 5 times faster than 1 does. A method whose step the stiffest mode sets (an
+    # explicit one at its stability limit, h <= 2.8 / omega_max for RK4) would take 5 times more steps;
+    # an implicit one's steps are set by the accuracy of the slow motion (measured 21776 and 27691).
+    stiffest = {n: (2 * n - 1) * np.sqrt(2.1e11 / 7850.0) / 4.0 for n in steps}
+    assert stiffest[3] / stiffest[1] == pytest.approx(5.0)
+    assert steps[3] / steps[1] < 0.4 * stiffest[3] / stiffest[1], steps
 
 
 def _fast_spin_up(example: str, Os: float, spin_at: float | None = None):

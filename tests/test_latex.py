@@ -4,6 +4,7 @@ import re
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 import sympy as sp
 
@@ -81,3 +82,145 @@ def test_jointed_scene_shows_each_body_structure(tmp_path):
     assert "rod (attached) (3 modes)" in text and r"\eta_{3}" in text
     with pytest.raises(ValueError, match="each body in its own frame"):
         write_equations(scene, "buckens", tmp_path, pdf=False)
+
+
+# ---------------------------------------------------------------------------
+# The rendered LaTeX, read back and evaluated, against the two masses' own mechanics
+# ---------------------------------------------------------------------------
+_TOKEN = re.compile(r"\s*(\\frac|\\left\(|\\right\)|[{}+\-]|\d+(?:\.\d+)?|"
+                    r"(?:\\dot\\eta|\\omega|\\tau|\\eta|[A-Za-z])(?:\^\{[^}]*\}(?=_))?(?:_\{[^}]*\}|_[A-Za-z0-9])?|\^\{\d+\})")
+
+
+def _tokens(tex):
+    toks, pos = [], 0
+    tex = tex.strip()
+    while pos < len(tex):
+        m = _TOKEN.match(tex, pos)
+        assert m and m.end() > pos, f"unexpected LaTeX at {tex[pos:pos + 30]!r}"
+        toks.append(m.group(1))
+        pos = m.end()
+    return toks
+
+
+def evaluate_tex(tex, values):
+    """The value of a rendered expression (sums, products, \\frac, \\left( \\right), integer powers)
+    with ``values`` mapping each LaTeX symbol (e.g. ``J^{2,11}_{zz}``, ``\\dot\\eta_{1}``) to a number."""
+    toks = _tokens(tex)
+    k = [0]
+
+    def peek():
+        return toks[k[0]] if k[0] < len(toks) else None
+
+    def take(expected=None):
+        t = toks[k[0]]
+        assert expected is None or t == expected, (expected, t, tex)
+        k[0] += 1
+        return t
+
+    def power(x):
+        if peek() and peek().startswith("^{"):
+            return x ** int(take()[2:-1])
+        return x
+
+    def factor():
+        t = take()
+        if t == r"\frac":
+            take("{"); a = expr(); take("}"); take("{"); b = expr(); take("}")  # noqa: E702
+            return a / b
+        if t == r"\left(":
+            a = expr(); take(r"\right)")  # noqa: E702
+            return power(a)
+        if t[0].isdigit():
+            return power(float(t))
+        assert t in values, f"unknown symbol {t!r} in {tex!r}"
+        return power(values[t])
+
+    def term():
+        x = factor()
+        while peek() not in (None, "+", "-", "}", r"\right)"):
+            x *= factor()
+        return x
+
+    def expr():
+        sign = -1.0 if peek() == "-" else 1.0
+        if peek() in ("+", "-"):
+            take()
+        x = sign * term()
+        while peek() in ("+", "-"):
+            x += (1.0 if take() == "+" else -1.0) * term()
+        return x
+
+    out = expr()
+    assert peek() is None, tex
+    return out
+
+
+def _equations(text, frame):
+    """{lhs: rhs} of the dmath* blocks in one frame's section."""
+    sec = text.split(f"\\section*{{Frame: {frame}")[1].split("\\section*")[0]
+    return dict(m.groups() for m in re.finditer(r"\\begin\{dmath\*\}\n(.*?) = (.*?)\n\\end\{dmath\*\}", sec, re.S))
+
+
+@pytest.mark.parametrize("frame", ["attached", "centroidal", "buckens"])
+def test_rendered_equations_are_the_two_masses_mechanics(frame):
+    """The LaTeX of the two-mass scene, parsed and evaluated at a random state, against T, U, the mass
+    matrix and Kane's equations of the two particles, written out here.
+
+    Particles m_a = 1, m_b = 2 at x = 0 and 1 (attached) or about their centre of mass (centroidal,
+    buckens), spring k = 400 between them. The one elastic mode is the stretch with the centre of mass
+    fixed and modal mass m = 3 kg: psi_a = -2 s e_x / sqrt 2, psi_b = s e_x / sqrt 2 (the sign s is the
+    body's convention). A particle at rho_i = r_i + psi_i eta moves with V_i = v + omega e_z x rho_i +
+    psi_i etadot (body components); with P_i = dV_i/dw, w = (v_x, v_y, omega_z, etadot),
+    M = sum m_i P_i^T P_i, and Kane's equations M wdot = f give
+    f = Q - sum m_i P_i^T (omega e_z x psi_i etadot + omega e_z x V_i), Q = (F_x, F_y, tau_z, Q_1 - dU/deta).
+    """
+    sc = load_scene(ROOT / "examples" / "two_mass.yaml")
+    from dataclasses import replace
+    sc = replace(sc, bodies=(replace(sc.body, frame=frame),))
+    text, _ = render(sc, [frame])
+    eqs = _equations(text, frame.replace("_", "\\_"))
+
+    mass, k = np.array([1.0, 2.0]), 400.0
+    r = np.array([[0.0, 0.0], [1.0, 0.0]])
+    if frame != "attached":
+        r = r - mass @ r / mass.sum()
+    prep = prepare(sc)
+    np.testing.assert_allclose(prep.body.nodes[:, :2], r, atol=1e-14)     # the frame's origin (a convention)
+    s = np.sign(prep.body.modes[0, 1, 0])
+    psi = s * np.array([[-2.0, 0.0], [1.0, 0.0]]) / np.sqrt(2.0)
+    np.testing.assert_allclose(prep.body.modes[0, :, :2], psi, atol=1e-12)
+
+    rng = np.random.default_rng(5)
+    vx, vy, om, eta, etad, Fx, Fy, tau, Q1 = rng.normal(size=9)
+    # the invariants by their definitions (docs/theory.md section 2), summed over the two particles
+    J0 = mass @ (r ** 2).sum(1)
+    J1 = mass @ (2 * (r * psi).sum(1))
+    J2 = mass @ (psi ** 2).sum(1)
+    stretch = (psi[1, 0] - psi[0, 0])
+    values = {"m": mass.sum(), "c_{0x}": mass @ r[:, 0], "c_{0y}": mass @ r[:, 1], "J^{0}_{zz}": J0,
+              "J^{1,1}_{zz}": J1, "J^{2,11}_{zz}": J2, "M_{11}": mass @ (psi ** 2).sum(1),
+              "K_{11}": k * stretch ** 2, "S_{1x}": mass @ psi[:, 0], "v_x": vx, "v_y": vy, r"\omega_{z}": om,
+              r"\eta_{1}": eta, r"\dot\eta_{1}": etad, "F_x": Fx, "F_y": Fy, r"\tau_{z}": tau, "Q_1": Q1}
+
+    def cross_z(a, vec):      # (a e_z) x vec, planar
+        return a * np.array([-vec[1], vec[0]])
+    rho = r + psi * eta
+    V = [np.array([vx, vy]) + cross_z(om, rho[i]) + psi[i] * etad for i in range(2)]
+    P = [np.column_stack([np.eye(2), [-rho[i][1], rho[i][0]], psi[i]]) for i in range(2)]
+    T = 0.5 * sum(mass[i] * V[i] @ V[i] for i in range(2))
+    U = 0.5 * k * (stretch * eta) ** 2
+    M = sum(mass[i] * P[i].T @ P[i] for i in range(2))
+    Q = np.array([Fx, Fy, tau, Q1 - k * stretch ** 2 * eta])
+    f = Q - sum(mass[i] * P[i].T @ (cross_z(om, psi[i] * etad) + cross_z(om, V[i])) for i in range(2))
+
+    assert evaluate_tex(eqs["T"], values) == pytest.approx(T, rel=1e-12)
+    assert evaluate_tex(eqs["U"], values) == pytest.approx(U, rel=1e-12)
+    rendered = {(int(a), int(b)): tex for key, tex in eqs.items()
+                if (mm := re.fullmatch(r"\\mathbb\{M\}_\{(\d+),(\d+)\}", key)) for a, b in [mm.groups()]}
+    for i in range(4):
+        for j in range(i, 4):
+            got = evaluate_tex(rendered[(i + 1, j + 1)], values) if (i + 1, j + 1) in rendered else 0.0
+            assert got == pytest.approx(M[i, j], rel=1e-12, abs=1e-12), (i, j)
+    rows = ["v_x", "v_y", r"\omega_{z}", r"\dot\eta_{1}"]
+    for i, w in enumerate(rows):
+        assert evaluate_tex(eqs[f"f_{{{w}}}"], values) == pytest.approx(f[i], rel=1e-12, abs=1e-12), w

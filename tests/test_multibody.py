@@ -130,6 +130,7 @@ bodies:
     joint: {type: revolute, parent: b1, at: tip, axis: [0, 0, 1], q0: -0.5, u0: 1.0}
 outputs:
   energy: {kind: energy}
+  T: {kind: kinetic_energy}
   q2: {kind: joint_coordinate, body: b2}
   tip_y: {kind: position, body: b2, point: tip, component: y}
   defl: {kind: deflection, body: b1, point: tip, component: y}
@@ -141,8 +142,12 @@ def test_free_flexible_chain_conserves_energy():
     prep = prepare(parse_scene(FLEX_CHAIN, "."))
     res = simulate_scene(prep, build(prep))
     e = res.output("energy")
-    scale = np.abs(res.y[:, 0]).max() + 1.0
-    assert np.ptp(e) < 1e-7 * scale, np.ptp(e)
+    # The energy's level depends on the datum of the gravity potential, so |E| is no scale; the energy
+    # the motion moves between its kinetic and potential forms is: max T. The target is the conservation
+    # target of tests/test_conservation.py, 1e-8 relative at rtol 1e-10 (measured 4.2e-9).
+    scale = res.output("T").max()
+    assert scale > 1.0
+    assert np.ptp(e) < 1e-8 * scale, np.ptp(e) / scale
     assert np.ptp(res.output("defl")) > 1e-4        # the first link really vibrates
     assert np.ptp(res.output("q2")) > 0.1
 

@@ -68,16 +68,16 @@ def test_recursion_solves_the_assembled_system(name):
     for _ in range(3):
         x = x0 + 0.1 * rng.normal(size=len(x0))
         t = float(rng.uniform(0, 1))
-        za = np.array(asm.functions["accel"](t, x, p)).ravel()
-        zr = np.array(rec.functions["accel"](t, x, p)).ravel()
-        M = np.array(asm.functions["mass"](t, x, p))
+        za = np.array(asm.functions["accel"](t, x, p, [])).ravel()
+        zr = np.array(rec.functions["accel"](t, x, p, [])).ravel()
+        M = np.array(asm.functions["mass"](t, x, p, []))
         kappa = np.linalg.cond(M)
         bound = 1e-12 if kappa <= 1e7 else 1e-10
         scale = np.abs(za[:nu]).max()
         if asm.layout.n_lambda:        # loops: the KKT solution of both forms
             assert np.abs(zr - za).max() <= bound * np.abs(za).max()
         else:                          # against the exact solution of the assembled system
-            ref = _exact(M, np.array(asm.functions["force"](t, x, p)).ravel())
+            ref = _exact(M, np.array(asm.functions["force"](t, x, p, [])).ravel())
             assert np.abs(zr[:nu] - ref).max() <= bound * scale, (kappa, np.abs(zr[:nu] - ref).max() / scale)
         # the explicit form's state derivative is the recursion's too
         xr = np.array(rec.functions["ode"](t, x, [], p, [])[0]).ravel()

@@ -36,6 +36,7 @@ extern "C" {
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
+#define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -74,7 +75,11 @@ extern "C" {
 #define casadi_s26 CASADI_PREFIX(s26)
 #define casadi_s27 CASADI_PREFIX(s27)
 #define casadi_s28 CASADI_PREFIX(s28)
+#define casadi_s29 CASADI_PREFIX(s29)
 #define casadi_s3 CASADI_PREFIX(s3)
+#define casadi_s30 CASADI_PREFIX(s30)
+#define casadi_s31 CASADI_PREFIX(s31)
+#define casadi_s32 CASADI_PREFIX(s32)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
@@ -352,8 +357,8 @@ CASADI_SYMBOL_EXPORT int free_beam_casadi_real_size(void) { return (int) sizeof(
 static const casadi_int casadi_s0[3] = {1, 1, 1};
 static const casadi_int casadi_s1[3] = {21, 1, 1};
 static const casadi_int casadi_s2[3] = {51, 1, 1};
-static const casadi_int casadi_s3[3] = {10, 1, 1};
-static const casadi_int casadi_s4[3] = {0, 1, 1};
+static const casadi_int casadi_s3[3] = {0, 1, 1};
+static const casadi_int casadi_s4[3] = {10, 1, 1};
 static const casadi_int casadi_s5[4] = {21, 1, 0, 0};
 static const casadi_int casadi_s6[4] = {10, 1, 0, 0};
 static const casadi_int casadi_s7[77] = 
@@ -546,13 +551,37 @@ static const casadi_int casadi_s26[287] =
   19, 20, 0, 1, 2, 3, 4, 5,
   6, 7, 8, 9, 10, 11, 12, 13,
   14, 15, 16, 17, 18, 19, 20};
-static const casadi_int casadi_s27[3] = {10, 10, 1};
-static const casadi_int casadi_s28[3] = {5, 1, 1};
+static const casadi_int casadi_s27[4] = {5, 1, 0, 0};
+static const casadi_int casadi_s28[102] = 
+  {5, 21, 0, 2, 4, 6, 9, 12,
+  15, 18, 23, 28, 33, 38, 42, 46,
+  50, 54, 58, 62, 66, 70, 74, 78,
+  2, 3, 1, 3, 1, 2, 1, 2,
+  3, 1, 2, 3, 1, 2, 3, 1,
+  2, 3, 0, 1, 2, 3, 4, 0,
+  1, 2, 3, 4, 0, 1, 2, 3,
+  4, 0, 1, 2, 3, 4, 0, 1,
+  2, 3, 0, 1, 2, 3, 0, 1,
+  2, 3, 0, 1, 2, 3, 0, 1,
+  2, 3, 0, 1, 2, 3, 0, 1,
+  2, 3, 0, 1, 2, 3, 0, 1,
+  2, 3, 0, 1, 2, 3};
+static const casadi_int casadi_s29[54] = 
+  {5, 51, 0, 0, 0, 0, 0, 0,
+  0, 0, 0, 0, 0, 0, 0, 0,
+  0, 0, 0, 0, 0, 0, 0, 0,
+  0, 0, 0, 0, 0, 0, 0, 0,
+  0, 0, 0, 0, 0, 0, 0, 0,
+  0, 0, 0, 0, 0, 0, 0, 0,
+  0, 0, 0, 0, 0, 0};
+static const casadi_int casadi_s30[3] = {5, 0, 1};
+static const casadi_int casadi_s31[3] = {10, 10, 1};
+static const casadi_int casadi_s32[3] = {5, 1, 1};
 
 static const casadi_real casadi_zeros[51] = 
   {0.};
 
-/* free_beam_solve:(t,x[21],p[51])->(z[10],qdot[11]) */
+/* free_beam_solve:(t,x[21],p[51],u[0])->(z[10],qdot[11]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1069,25 +1098,27 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-/* free_beam_accel:(t,x[21],p[51])->(z[10]) */
+/* free_beam_accel:(t,x[21],p[51],u[0])->(z[10]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, w0, *w3=w+55;
-  const casadi_real **arg1=arg+3, *wr1, *wr2;
+  casadi_real **res1=res+1, w0, *w4=w+55;
+  const casadi_real **arg1=arg+4, *wr1, *wr2;
   /* #0: @0 = input[0][0] */
   w0 = arg[0] ? arg[0][0] : 0;
   /* #1: @1 = input[1][0] */
   wr1 = arg[1] ? arg[1] : casadi_zeros;
   /* #2: @2 = input[2][0] */
   wr2 = arg[2] ? arg[2] : casadi_zeros;
-  /* #3: {@3, NULL} = free_beam_solve(@0, @1, @2) */
+  /* #3: @3 = 0x1 */
+  /* #4: {@4, NULL} = free_beam_solve(@0, @1, @2, @3) */
   arg1[0]=(&w0);
   arg1[1]=wr1;
   arg1[2]=wr2;
-  res1[0]=w3;
+  arg1[3]=0;
+  res1[0]=w4;
   res1[1]=0;
   if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
-  /* #4: output[0][0] = @3 */
-  casadi_copy(w3, 10, res[0]);
+  /* #5: output[0][0] = @4 */
+  casadi_copy(w4, 10, res[0]);
   return 0;
 }
 
@@ -1108,7 +1139,7 @@ CASADI_SYMBOL_EXPORT void free_beam_accel_incref(void) {
 CASADI_SYMBOL_EXPORT void free_beam_accel_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int free_beam_accel_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int free_beam_accel_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int free_beam_accel_n_out(void) { return 1;}
 
@@ -1123,6 +1154,7 @@ CASADI_SYMBOL_EXPORT const char* free_beam_accel_name_in(casadi_int i) { (void)i
     case 0: return "t";
     case 1: return "x";
     case 2: return "p";
+    case 3: return "u";
     default: return 0;
   }
 }
@@ -1139,19 +1171,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* free_beam_accel_sparsity_in(casadi_int i)
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* free_beam_accel_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_accel_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 6;
+  if (sz_arg) *sz_arg = 8;
   if (sz_res) *sz_res = 3;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 65;
@@ -1159,7 +1192,7 @@ CASADI_SYMBOL_EXPORT int free_beam_accel_work(casadi_int *sz_arg, casadi_int* sz
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_accel_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 3*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 65*sizeof(casadi_real);
@@ -1672,9 +1705,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* free_beam_dae_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s3;
+    case 2: return casadi_s4;
     case 3: return casadi_s2;
-    case 4: return casadi_s4;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
@@ -1682,9 +1715,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* free_beam_dae_sparsity_in(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* free_beam_dae_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
     case 0: return casadi_s1;
-    case 1: return casadi_s3;
-    case 2: return casadi_s4;
-    case 3: return casadi_s4;
+    case 1: return casadi_s4;
+    case 2: return casadi_s3;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
@@ -1705,7 +1738,7 @@ CASADI_SYMBOL_EXPORT int free_beam_dae_work_bytes(casadi_int *sz_arg, casadi_int
   return 0;
 }
 
-/* free_beam_force:(t,x[21],p[51])->(f[10]) */
+/* free_beam_force:(t,x[21],p[51],u[0])->(f[10]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -1986,7 +2019,7 @@ CASADI_SYMBOL_EXPORT void free_beam_force_incref(void) {
 CASADI_SYMBOL_EXPORT void free_beam_force_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int free_beam_force_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int free_beam_force_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int free_beam_force_n_out(void) { return 1;}
 
@@ -2001,6 +2034,7 @@ CASADI_SYMBOL_EXPORT const char* free_beam_force_name_in(casadi_int i) { (void)i
     case 0: return "t";
     case 1: return "x";
     case 2: return "p";
+    case 3: return "u";
     default: return 0;
   }
 }
@@ -2017,19 +2051,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* free_beam_force_sparsity_in(casadi_int i)
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* free_beam_force_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_force_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -2037,7 +2072,7 @@ CASADI_SYMBOL_EXPORT int free_beam_force_work(casadi_int *sz_arg, casadi_int* sz
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_force_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
@@ -3399,13 +3434,13 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_free_beam_dae_sparsity_in(casadi_int 
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s3;
+    case 2: return casadi_s4;
     case 3: return casadi_s2;
-    case 4: return casadi_s4;
+    case 4: return casadi_s3;
     case 5: return casadi_s5;
     case 6: return casadi_s6;
-    case 7: return casadi_s4;
-    case 8: return casadi_s4;
+    case 7: return casadi_s3;
+    case 8: return casadi_s3;
     default: return 0;
   }
 }
@@ -3422,12 +3457,12 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_free_beam_dae_sparsity_out(casadi_int
     case 7: return casadi_s12;
     case 8: return casadi_s13;
     case 9: return casadi_s14;
-    case 10: return casadi_s4;
+    case 10: return casadi_s3;
     case 11: return casadi_s15;
     case 12: return casadi_s16;
     case 13: return casadi_s17;
     case 14: return casadi_s18;
-    case 15: return casadi_s4;
+    case 15: return casadi_s3;
     case 16: return casadi_s15;
     case 17: return casadi_s16;
     case 18: return casadi_s17;
@@ -3452,7 +3487,7 @@ CASADI_SYMBOL_EXPORT int jac_free_beam_dae_work_bytes(casadi_int *sz_arg, casadi
   return 0;
 }
 
-/* free_beam_alg_x:(i0,i1[21],i2[10],i3[51])->(o0[10x21,69nz],o1[11x21,53nz]) */
+/* free_beam_alg_x:(i0,i1[21],i2[10],i3[51],i4[0])->(o0[10x21,69nz],o1[11x21,53nz],o2[10x0]) */
 static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -4693,7 +4728,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-/* free_beam_mass:(t,x[21],p[51])->(M[10x10]) */
+/* free_beam_mass:(t,x[21],p[51],u[0])->(M[10x10]) */
 static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14;
@@ -4861,8 +4896,8 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 /* jac_free_beam_ode:(t,x[21],z[0],p[51],u[0],out_ode[21x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[21x1,0nz],jac_ode_x[21x21,263nz],jac_ode_z[21x0],jac_ode_p[21x51,0nz],jac_ode_u[21x0],jac_alg_t[0],jac_alg_x[0x21],jac_alg_z[],jac_alg_p[0x51],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x21],jac_quad_z[],jac_quad_p[0x51],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x21],jac_zero_z[],jac_zero_p[0x51],jac_zero_u[]) */
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i, j;
-  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, **res1=res+20, *rr, w00, *w03=w+140, *w04=w+150, *w05=w+219, *w06=w+272, *w07=w+325;
-  casadi_real *w08=w+535, *w09=w+635, *w10=w+845, *w11=w+1108;
+  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, **res1=res+20, *rr, w00, *w04=w+140, *w05=w+150, *w06=w+219, *w07=w+272, *w08=w+325;
+  casadi_real *w09=w+535, *w10=w+635, *w11=w+845, *w12=w+1108;
   const casadi_real **arg1=arg+9, *cs, *ss, *wr01, *wr02;
   /* #0: @0 = input[0][0] */
   w00 = arg[0] ? arg[0][0] : 0;
@@ -4870,52 +4905,57 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   wr01 = arg[1] ? arg[1] : casadi_zeros;
   /* #2: @2 = input[3][0] */
   wr02 = arg[3] ? arg[3] : casadi_zeros;
-  /* #3: {@3, NULL} = free_beam_solve(@0, @1, @2) */
+  /* #3: @3 = 0x1 */
+  /* #4: {@4, NULL} = free_beam_solve(@0, @1, @2, @3) */
   arg1[0]=(&w00);
   arg1[1]=wr01;
   arg1[2]=wr02;
-  res1[0]=w03;
+  arg1[3]=0;
+  res1[0]=w04;
   res1[1]=0;
   if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
-  /* #4: {@4, @5} = free_beam_alg_x(@0, @1, @3, @2) */
+  /* #5: {@5, @6, NULL} = free_beam_alg_x(@0, @1, @4, @2, @3) */
   arg1[0]=(&w00);
   arg1[1]=wr01;
-  arg1[2]=w03;
+  arg1[2]=w04;
   arg1[3]=wr02;
-  res1[0]=w04;
-  res1[1]=w05;
+  arg1[4]=0;
+  res1[0]=w05;
+  res1[1]=w06;
+  res1[2]=0;
   if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
-  /* #5: @6 = @5' */
-  casadi_trans(w05,casadi_s20, w06, casadi_s19, iw);
-  /* #6: @7 = dense(@4) */
-  casadi_densify(w04, casadi_s11, w07, 0);
-  /* #7: @8 = free_beam_mass(@0, @1, @2) */
+  /* #6: @7 = @6' */
+  casadi_trans(w06,casadi_s20, w07, casadi_s19, iw);
+  /* #7: @8 = dense(@5) */
+  casadi_densify(w05, casadi_s11, w08, 0);
+  /* #8: @9 = free_beam_mass(@0, @1, @2, @3) */
   arg1[0]=(&w00);
   arg1[1]=wr01;
   arg1[2]=wr02;
-  res1[0]=w08;
+  arg1[3]=0;
+  res1[0]=w09;
   if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
-  /* #8: @7 = (@8\@7) */
-  rr = w07;
-  ss = w08;
+  /* #9: @8 = (@9\@8) */
+  rr = w08;
+  ss = w09;
   qr_v = w;
   qr_r = w+55;
   qr_beta = w+110;
   qr_w = w+120;
   casadi_qr(casadi_s22, ss, qr_w, casadi_s23, qr_v, casadi_s24, qr_r, qr_beta, casadi_s21, casadi_s21);
   casadi_qr_solve(rr, 21, 0, casadi_s23, qr_v, casadi_s24, qr_r, qr_beta, casadi_s21, casadi_s21, qr_w);
-  /* #9: @7 = (-@7) */
-  for (i=0, rr=w07, cs=w07; i<210; ++i) *rr++ = (- *cs++ );
-  /* #10: @9 = @7' */
-  for (i=0, rr=w09, cs=w07; i<21; ++i) for (j=0; j<10; ++j) rr[i+j*21] = *cs++;
-  /* #11: @10 = horzcat(@6, @9) */
-  rr=w10;
-  for (i=0, cs=w06; i<53; ++i) *rr++ = *cs++;
-  for (i=0, cs=w09; i<210; ++i) *rr++ = *cs++;
-  /* #12: @11 = @10' */
-  casadi_trans(w10,casadi_s26, w11, casadi_s25, iw);
-  /* #13: output[1][0] = @11 */
-  casadi_copy(w11, 263, res[1]);
+  /* #10: @8 = (-@8) */
+  for (i=0, rr=w08, cs=w08; i<210; ++i) *rr++ = (- *cs++ );
+  /* #11: @10 = @8' */
+  for (i=0, rr=w10, cs=w08; i<21; ++i) for (j=0; j<10; ++j) rr[i+j*21] = *cs++;
+  /* #12: @11 = horzcat(@7, @10) */
+  rr=w11;
+  for (i=0, cs=w07; i<53; ++i) *rr++ = *cs++;
+  for (i=0, cs=w10; i<210; ++i) *rr++ = *cs++;
+  /* #13: @12 = @11' */
+  casadi_trans(w11,casadi_s26, w12, casadi_s25, iw);
+  /* #14: output[1][0] = @12 */
+  casadi_copy(w12, 263, res[1]);
   return 0;
 }
 
@@ -4991,13 +5031,13 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_free_beam_ode_sparsity_in(casadi_int 
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s4;
+    case 2: return casadi_s3;
     case 3: return casadi_s2;
-    case 4: return casadi_s4;
+    case 4: return casadi_s3;
     case 5: return casadi_s5;
-    case 6: return casadi_s4;
-    case 7: return casadi_s4;
-    case 8: return casadi_s4;
+    case 6: return casadi_s3;
+    case 7: return casadi_s3;
+    case 8: return casadi_s3;
     default: return 0;
   }
 }
@@ -5009,17 +5049,17 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_free_beam_ode_sparsity_out(casadi_int
     case 2: return casadi_s10;
     case 3: return casadi_s9;
     case 4: return casadi_s10;
-    case 5: return casadi_s4;
+    case 5: return casadi_s3;
     case 6: return casadi_s15;
     case 7: return casadi_s18;
     case 8: return casadi_s17;
     case 9: return casadi_s18;
-    case 10: return casadi_s4;
+    case 10: return casadi_s3;
     case 11: return casadi_s15;
     case 12: return casadi_s18;
     case 13: return casadi_s17;
     case 14: return casadi_s18;
-    case 15: return casadi_s4;
+    case 15: return casadi_s3;
     case 16: return casadi_s15;
     case 17: return casadi_s18;
     case 18: return casadi_s17;
@@ -5029,18 +5069,1019 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_free_beam_ode_sparsity_out(casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int jac_free_beam_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 13;
-  if (sz_res) *sz_res = 22;
+  if (sz_arg) *sz_arg = 14;
+  if (sz_res) *sz_res = 23;
   if (sz_iw) *sz_iw = 22;
   if (sz_w) *sz_w = 1371;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int jac_free_beam_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 13*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 22*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 23*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 22*sizeof(casadi_int);
   if (sz_w) *sz_w = 1371*sizeof(casadi_real);
+  return 0;
+}
+
+/* jac_free_beam_outputs:(t,x[21],p[51],u[0],out_y[5x1,0nz])->(jac_y_t[5x1,0nz],jac_y_x[5x21,78nz],jac_y_p[5x51,0nz],jac_y_u[5x0]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73, a74, a75, a76, a77, a78, a79, a80, a81, a82, a83;
+  casadi_real a84, a85;
+  a00=arg[1]? arg[1][4] : 0;
+  a01=arg[1]? arg[1][3] : 0;
+  a02=casadi_sq(a01);
+  a03=casadi_sq(a00);
+  a02=(a02+a03);
+  a03=arg[1]? arg[1][5] : 0;
+  a04=casadi_sq(a03);
+  a02=(a02+a04);
+  a04=arg[1]? arg[1][6] : 0;
+  a05=casadi_sq(a04);
+  a02=(a02+a05);
+  a02=sqrt(a02);
+  a05=(a00/a02);
+  a06=(a04/a02);
+  a07=(a05*a06);
+  a08=(a01/a02);
+  a09=(a03/a02);
+  a10=(a08*a09);
+  a07=(a07-a10);
+  a07=(2.*a07);
+  a10=arg[2]? arg[2][0] : 0;
+  a11=arg[1]? arg[1][11] : 0;
+  a12=(a10*a11);
+  a13=(a07*a12);
+  a14=(a09*a06);
+  a15=(a08*a05);
+  a14=(a14+a15);
+  a14=(2.*a14);
+  a15=arg[1]? arg[1][12] : 0;
+  a16=(a10*a15);
+  a17=(a14*a16);
+  a13=(a13+a17);
+  a17=1.;
+  a18=casadi_sq(a05);
+  a19=casadi_sq(a09);
+  a18=(a18+a19);
+  a18=(2.*a18);
+  a18=(a17-a18);
+  a19=arg[1]? arg[1][13] : 0;
+  a20=(a10*a19);
+  a21=(a18*a20);
+  a13=(a13+a21);
+  a21=(-a13);
+  if (res[1]!=0) res[1][0]=a21;
+  a21=(a05*a09);
+  a22=(a08*a06);
+  a21=(a21+a22);
+  a21=(2.*a21);
+  a22=(a21*a12);
+  a23=casadi_sq(a05);
+  a24=casadi_sq(a06);
+  a23=(a23+a24);
+  a23=(2.*a23);
+  a23=(a17-a23);
+  a24=(a23*a16);
+  a22=(a22+a24);
+  a24=(a09*a06);
+  a25=(a08*a05);
+  a24=(a24-a25);
+  a24=(2.*a24);
+  a25=(a24*a20);
+  a22=(a22+a25);
+  if (res[1]!=0) res[1][1]=a22;
+  if (res[1]!=0) res[1][2]=a13;
+  a13=casadi_sq(a09);
+  a25=casadi_sq(a06);
+  a13=(a13+a25);
+  a13=(2.*a13);
+  a17=(a17-a13);
+  a13=(a17*a12);
+  a25=(a05*a09);
+  a26=(a08*a06);
+  a25=(a25-a26);
+  a25=(2.*a25);
+  a26=(a25*a16);
+  a13=(a13+a26);
+  a26=(a05*a06);
+  a27=(a08*a09);
+  a26=(a26+a27);
+  a26=(2.*a26);
+  a27=(a26*a20);
+  a13=(a13+a27);
+  a27=(-a13);
+  if (res[1]!=0) res[1][3]=a27;
+  a22=(-a22);
+  if (res[1]!=0) res[1][4]=a22;
+  if (res[1]!=0) res[1][5]=a13;
+  a13=arg[1]? arg[1][2] : 0;
+  a22=(a12*a13);
+  a22=(-a22);
+  a22=(2.*a22);
+  a27=(a06*a22);
+  a28=(a20*a13);
+  a28=(-a28);
+  a28=(2.*a28);
+  a29=(a05*a28);
+  a27=(a27-a29);
+  a29=arg[1]? arg[1][1] : 0;
+  a30=(a16*a29);
+  a30=(2.*a30);
+  a31=(a05*a30);
+  a27=(a27+a31);
+  a31=(a12*a29);
+  a31=(2.*a31);
+  a32=(a09*a31);
+  a27=(a27-a32);
+  a32=arg[1]? arg[1][15] : 0;
+  a33=arg[2]? arg[2][6] : 0;
+  a34=arg[1]? arg[1][7] : 0;
+  a35=arg[1]? arg[1][8] : 0;
+  a36=(a34*a35);
+  a36=(a33*a36);
+  a36=(2.*a36);
+  a37=arg[2]? arg[2][11] : 0;
+  a38=arg[1]? arg[1][9] : 0;
+  a39=arg[1]? arg[1][10] : 0;
+  a40=(a38*a39);
+  a40=(a37*a40);
+  a40=(2.*a40);
+  a36=(a36+a40);
+  a40=(a32*a36);
+  a41=arg[1]? arg[1][16] : 0;
+  a42=arg[2]? arg[2][3] : 0;
+  a43=arg[2]? arg[2][5] : 0;
+  a44=casadi_sq(a34);
+  a45=(a43*a44);
+  a42=(a42+a45);
+  a45=arg[2]? arg[2][10] : 0;
+  a46=casadi_sq(a38);
+  a47=(a45*a46);
+  a42=(a42+a47);
+  a47=(a41*a42);
+  a40=(a40+a47);
+  a47=(2.*a40);
+  a48=(a09*a47);
+  a27=(a27+a48);
+  a48=arg[2]? arg[2][2] : 0;
+  a49=arg[2]? arg[2][8] : 0;
+  a50=casadi_sq(a35);
+  a51=(a49*a50);
+  a48=(a48+a51);
+  a51=arg[2]? arg[2][13] : 0;
+  a52=casadi_sq(a39);
+  a53=(a51*a52);
+  a48=(a48+a53);
+  a53=(a32*a48);
+  a54=(a41*a36);
+  a53=(a53+a54);
+  a54=(2.*a53);
+  a55=(a06*a54);
+  a27=(a27-a55);
+  a55=(a27/a02);
+  a01=(2.*a01);
+  a56=(a08/a02);
+  a27=(a56*a27);
+  a57=(a05/a02);
+  a58=(2.*a05);
+  a59=(a16*a13);
+  a59=(2.*a59);
+  a60=(a58*a59);
+  a61=(a08*a28);
+  a60=(a60-a61);
+  a61=(a09*a22);
+  a60=(a60+a61);
+  a61=(2.*a05);
+  a62=(a20*a29);
+  a62=(-a62);
+  a62=(2.*a62);
+  a63=(a61*a62);
+  a60=(a60+a63);
+  a63=(a08*a30);
+  a60=(a60+a63);
+  a63=(a06*a31);
+  a60=(a60+a63);
+  a63=(a06*a47);
+  a60=(a60+a63);
+  a63=(a09*a54);
+  a60=(a60+a63);
+  a63=(a57*a60);
+  a27=(a27+a63);
+  a63=(a06/a02);
+  a64=(a09*a28);
+  a65=(2.*a06);
+  a59=(a65*a59);
+  a64=(a64+a59);
+  a59=(a08*a22);
+  a64=(a64+a59);
+  a59=(a09*a30);
+  a64=(a64+a59);
+  a59=(a05*a31);
+  a64=(a64+a59);
+  a59=(a05*a47);
+  a64=(a64+a59);
+  a59=(a08*a54);
+  a64=(a64-a59);
+  a59=(2.*a06);
+  a66=arg[1]? arg[1][14] : 0;
+  a67=arg[2]? arg[2][1] : 0;
+  a68=arg[2]? arg[2][4] : 0;
+  a44=(a68*a44);
+  a67=(a67+a44);
+  a44=arg[2]? arg[2][7] : 0;
+  a50=(a44*a50);
+  a67=(a67+a50);
+  a50=arg[2]? arg[2][9] : 0;
+  a46=(a50*a46);
+  a67=(a67+a46);
+  a46=arg[2]? arg[2][12] : 0;
+  a52=(a46*a52);
+  a67=(a67+a52);
+  a52=(a66*a67);
+  a69=arg[2]? arg[2][14] : 0;
+  a70=arg[1]? arg[1][18] : 0;
+  a71=(a34*a70);
+  a71=(a69*a71);
+  a52=(a52+a71);
+  a71=arg[2]? arg[2][15] : 0;
+  a72=arg[1]? arg[1][20] : 0;
+  a73=(a38*a72);
+  a73=(a71*a73);
+  a52=(a52+a73);
+  a73=arg[1]? arg[1][17] : 0;
+  a74=(a35*a73);
+  a74=(a69*a74);
+  a52=(a52-a74);
+  a74=arg[1]? arg[1][19] : 0;
+  a75=(a39*a74);
+  a75=(a71*a75);
+  a52=(a52-a75);
+  a75=(-a52);
+  a75=(2.*a75);
+  a76=(a59*a75);
+  a64=(a64+a76);
+  a76=(a63*a64);
+  a27=(a27+a76);
+  a76=(a09/a02);
+  a28=(a06*a28);
+  a22=(a05*a22);
+  a28=(a28+a22);
+  a22=(2.*a09);
+  a62=(a22*a62);
+  a28=(a28+a62);
+  a30=(a06*a30);
+  a28=(a28+a30);
+  a31=(a08*a31);
+  a28=(a28-a31);
+  a47=(a08*a47);
+  a28=(a28+a47);
+  a54=(a05*a54);
+  a28=(a28+a54);
+  a54=(2.*a09);
+  a75=(a54*a75);
+  a28=(a28+a75);
+  a75=(a76*a28);
+  a27=(a27+a75);
+  a75=(2.*a02);
+  a27=(a27/a75);
+  a47=(a01*a27);
+  a55=(a55-a47);
+  if (res[1]!=0) res[1][6]=a55;
+  a55=(2.*a52);
+  a47=(a06*a55);
+  a31=(2.*a40);
+  a30=(a05*a31);
+  a47=(a47-a30);
+  a30=arg[1]? arg[1][0] : 0;
+  a62=(a16*a30);
+  a62=(-a62);
+  a62=(2.*a62);
+  a77=(a05*a62);
+  a47=(a47+a77);
+  a77=(a12*a30);
+  a77=(-a77);
+  a77=(2.*a77);
+  a78=(a09*a77);
+  a47=(a47-a78);
+  a78=(a20*a13);
+  a78=(2.*a78);
+  a79=(a09*a78);
+  a47=(a47+a79);
+  a79=(a16*a13);
+  a79=(2.*a79);
+  a80=(a06*a79);
+  a47=(a47-a80);
+  a80=(a47/a02);
+  a47=(a56*a47);
+  a81=(-a53);
+  a81=(2.*a81);
+  a82=(a58*a81);
+  a83=(a08*a31);
+  a82=(a82-a83);
+  a83=(a09*a55);
+  a82=(a82+a83);
+  a83=(a20*a30);
+  a83=(2.*a83);
+  a84=(a61*a83);
+  a82=(a82+a84);
+  a84=(a08*a62);
+  a82=(a82+a84);
+  a84=(a06*a77);
+  a82=(a82+a84);
+  a84=(a06*a78);
+  a82=(a82+a84);
+  a84=(a09*a79);
+  a82=(a82+a84);
+  a84=(a57*a82);
+  a47=(a47+a84);
+  a84=(a09*a31);
+  a81=(a65*a81);
+  a84=(a84+a81);
+  a81=(a08*a55);
+  a84=(a84+a81);
+  a81=(a09*a62);
+  a84=(a84+a81);
+  a81=(a05*a77);
+  a84=(a84+a81);
+  a81=(a05*a78);
+  a84=(a84+a81);
+  a81=(a08*a79);
+  a84=(a84-a81);
+  a81=(a12*a13);
+  a81=(-a81);
+  a81=(2.*a81);
+  a85=(a59*a81);
+  a84=(a84+a85);
+  a85=(a63*a84);
+  a47=(a47+a85);
+  a31=(a06*a31);
+  a55=(a05*a55);
+  a31=(a31+a55);
+  a83=(a22*a83);
+  a31=(a31+a83);
+  a62=(a06*a62);
+  a31=(a31+a62);
+  a77=(a08*a77);
+  a31=(a31-a77);
+  a78=(a08*a78);
+  a31=(a31+a78);
+  a79=(a05*a79);
+  a31=(a31+a79);
+  a81=(a54*a81);
+  a31=(a31+a81);
+  a81=(a76*a31);
+  a47=(a47+a81);
+  a47=(a47/a75);
+  a81=(a01*a47);
+  a80=(a80-a81);
+  if (res[1]!=0) res[1][7]=a80;
+  a80=(a12*a30);
+  a80=(2.*a80);
+  a81=(a06*a80);
+  a79=(a20*a30);
+  a79=(2.*a79);
+  a78=(a05*a79);
+  a81=(a81-a78);
+  a78=(2.*a53);
+  a77=(a05*a78);
+  a81=(a81+a77);
+  a77=(2.*a52);
+  a62=(a09*a77);
+  a81=(a81-a62);
+  a20=(a20*a29);
+  a20=(-a20);
+  a20=(2.*a20);
+  a62=(a09*a20);
+  a81=(a81+a62);
+  a62=(a16*a29);
+  a62=(-a62);
+  a62=(2.*a62);
+  a83=(a06*a62);
+  a81=(a81-a83);
+  a83=(a81/a02);
+  a56=(a56*a81);
+  a16=(a16*a30);
+  a16=(-a16);
+  a16=(2.*a16);
+  a58=(a58*a16);
+  a81=(a08*a79);
+  a58=(a58-a81);
+  a81=(a09*a80);
+  a58=(a58+a81);
+  a81=(-a40);
+  a81=(2.*a81);
+  a61=(a61*a81);
+  a58=(a58+a61);
+  a61=(a08*a78);
+  a58=(a58+a61);
+  a61=(a06*a77);
+  a58=(a58+a61);
+  a61=(a06*a20);
+  a58=(a58+a61);
+  a61=(a09*a62);
+  a58=(a58+a61);
+  a57=(a57*a58);
+  a56=(a56+a57);
+  a57=(a09*a79);
+  a65=(a65*a16);
+  a57=(a57+a65);
+  a65=(a08*a80);
+  a57=(a57+a65);
+  a09=(a09*a78);
+  a57=(a57+a09);
+  a09=(a05*a77);
+  a57=(a57+a09);
+  a09=(a05*a20);
+  a57=(a57+a09);
+  a09=(a08*a62);
+  a57=(a57-a09);
+  a12=(a12*a29);
+  a12=(2.*a12);
+  a59=(a59*a12);
+  a57=(a57+a59);
+  a63=(a63*a57);
+  a56=(a56+a63);
+  a79=(a06*a79);
+  a80=(a05*a80);
+  a79=(a79+a80);
+  a22=(a22*a81);
+  a79=(a79+a22);
+  a06=(a06*a78);
+  a79=(a79+a06);
+  a77=(a08*a77);
+  a79=(a79-a77);
+  a08=(a08*a20);
+  a79=(a79+a08);
+  a05=(a05*a62);
+  a79=(a79+a05);
+  a54=(a54*a12);
+  a79=(a79+a54);
+  a76=(a76*a79);
+  a56=(a56+a76);
+  a56=(a56/a75);
+  a01=(a01*a56);
+  a83=(a83-a01);
+  if (res[1]!=0) res[1][8]=a83;
+  a60=(a60/a02);
+  a00=(2.*a00);
+  a83=(a00*a27);
+  a60=(a60-a83);
+  if (res[1]!=0) res[1][9]=a60;
+  a82=(a82/a02);
+  a60=(a00*a47);
+  a82=(a82-a60);
+  if (res[1]!=0) res[1][10]=a82;
+  a58=(a58/a02);
+  a00=(a00*a56);
+  a58=(a58-a00);
+  if (res[1]!=0) res[1][11]=a58;
+  a28=(a28/a02);
+  a03=(2.*a03);
+  a58=(a03*a27);
+  a28=(a28-a58);
+  if (res[1]!=0) res[1][12]=a28;
+  a31=(a31/a02);
+  a28=(a03*a47);
+  a31=(a31-a28);
+  if (res[1]!=0) res[1][13]=a31;
+  a79=(a79/a02);
+  a03=(a03*a56);
+  a79=(a79-a03);
+  if (res[1]!=0) res[1][14]=a79;
+  a64=(a64/a02);
+  a04=(2.*a04);
+  a27=(a04*a27);
+  a64=(a64-a27);
+  if (res[1]!=0) res[1][15]=a64;
+  a84=(a84/a02);
+  a47=(a04*a47);
+  a84=(a84-a47);
+  if (res[1]!=0) res[1][16]=a84;
+  a57=(a57/a02);
+  a04=(a04*a56);
+  a57=(a57-a04);
+  if (res[1]!=0) res[1][17]=a57;
+  a57=5.0000000000000000e-01;
+  a04=(a57*a41);
+  a56=(a32*a04);
+  a02=(a57*a32);
+  a84=(a41*a02);
+  a56=(a56+a84);
+  a84=(2.*a56);
+  a84=(a33*a84);
+  a47=(a35*a84);
+  a64=(a57*a66);
+  a27=(a69*a64);
+  a79=(a70*a27);
+  a47=(a47+a79);
+  a79=(2.*a34);
+  a03=arg[2]? arg[2][20] : 0;
+  a03=(a57*a03);
+  a31=(a41*a04);
+  a28=(a43*a31);
+  a03=(a03+a28);
+  a28=(a66*a64);
+  a58=(a68*a28);
+  a03=(a03+a58);
+  a03=(a79*a03);
+  a47=(a47+a03);
+  a03=(a57*a70);
+  a58=(a69*a03);
+  a00=(a66*a58);
+  a47=(a47+a00);
+  if (res[1]!=0) res[1][18]=a47;
+  a47=(a32*a26);
+  a00=(a41*a25);
+  a47=(a47+a00);
+  a00=(2.*a47);
+  a00=(a33*a00);
+  a82=(a35*a00);
+  a60=(a69*a17);
+  a83=(a70*a60);
+  a82=(a82+a83);
+  a83=(a41*a26);
+  a01=(a43*a83);
+  a75=(a66*a17);
+  a76=(a68*a75);
+  a01=(a01+a76);
+  a01=(a79*a01);
+  a82=(a82+a01);
+  if (res[1]!=0) res[1][19]=a82;
+  a82=(a32*a24);
+  a01=(a41*a23);
+  a82=(a82+a01);
+  a01=(2.*a82);
+  a01=(a33*a01);
+  a76=(a35*a01);
+  a54=(a69*a21);
+  a12=(a70*a54);
+  a76=(a76+a12);
+  a12=(a41*a24);
+  a05=(a43*a12);
+  a62=(a66*a21);
+  a08=(a68*a62);
+  a05=(a05+a08);
+  a05=(a79*a05);
+  a76=(a76+a05);
+  if (res[1]!=0) res[1][20]=a76;
+  a76=(a32*a18);
+  a05=(a41*a14);
+  a76=(a76+a05);
+  a05=(2.*a76);
+  a33=(a33*a05);
+  a05=(a35*a33);
+  a08=(a69*a07);
+  a20=(a70*a08);
+  a05=(a05+a20);
+  a41=(a41*a18);
+  a43=(a43*a41);
+  a20=(a66*a07);
+  a68=(a68*a20);
+  a43=(a43+a68);
+  a79=(a79*a43);
+  a05=(a05+a79);
+  if (res[1]!=0) res[1][21]=a05;
+  a05=arg[2]? arg[2][28] : 0;
+  if (res[1]!=0) res[1][22]=a05;
+  a84=(a34*a84);
+  a05=(a69*a64);
+  a79=(a73*a05);
+  a84=(a84-a79);
+  a79=(2.*a35);
+  a43=arg[2]? arg[2][21] : 0;
+  a43=(a57*a43);
+  a68=(a32*a02);
+  a77=(a49*a68);
+  a43=(a43+a77);
+  a77=(a44*a28);
+  a43=(a43+a77);
+  a43=(a79*a43);
+  a84=(a84+a43);
+  a43=(a57*a73);
+  a77=(a69*a43);
+  a06=(a66*a77);
+  a84=(a84-a06);
+  if (res[1]!=0) res[1][23]=a84;
+  a00=(a34*a00);
+  a84=(a69*a17);
+  a06=(a73*a84);
+  a00=(a00-a06);
+  a06=(a32*a25);
+  a78=(a49*a06);
+  a22=(a44*a75);
+  a78=(a78+a22);
+  a78=(a79*a78);
+  a00=(a00+a78);
+  if (res[1]!=0) res[1][24]=a00;
+  a01=(a34*a01);
+  a00=(a69*a21);
+  a78=(a73*a00);
+  a01=(a01-a78);
+  a78=(a32*a23);
+  a22=(a49*a78);
+  a81=(a44*a62);
+  a22=(a22+a81);
+  a22=(a79*a22);
+  a01=(a01+a22);
+  if (res[1]!=0) res[1][25]=a01;
+  a33=(a34*a33);
+  a01=(a69*a07);
+  a22=(a73*a01);
+  a33=(a33-a22);
+  a32=(a32*a14);
+  a49=(a49*a32);
+  a44=(a44*a20);
+  a49=(a49+a44);
+  a79=(a79*a49);
+  a33=(a33+a79);
+  if (res[1]!=0) res[1][26]=a33;
+  a33=arg[2]? arg[2][31] : 0;
+  if (res[1]!=0) res[1][27]=a33;
+  a56=(2.*a56);
+  a56=(a37*a56);
+  a33=(a39*a56);
+  a79=(a71*a64);
+  a49=(a72*a79);
+  a33=(a33+a49);
+  a49=(2.*a38);
+  a44=arg[2]? arg[2][22] : 0;
+  a44=(a57*a44);
+  a31=(a45*a31);
+  a44=(a44+a31);
+  a31=(a50*a28);
+  a44=(a44+a31);
+  a44=(a49*a44);
+  a33=(a33+a44);
+  a44=(a57*a72);
+  a31=(a71*a44);
+  a22=(a66*a31);
+  a33=(a33+a22);
+  if (res[1]!=0) res[1][28]=a33;
+  a47=(2.*a47);
+  a47=(a37*a47);
+  a33=(a39*a47);
+  a22=(a71*a17);
+  a81=(a72*a22);
+  a33=(a33+a81);
+  a83=(a45*a83);
+  a81=(a50*a75);
+  a83=(a83+a81);
+  a83=(a49*a83);
+  a33=(a33+a83);
+  if (res[1]!=0) res[1][29]=a33;
+  a82=(2.*a82);
+  a82=(a37*a82);
+  a33=(a39*a82);
+  a83=(a71*a21);
+  a81=(a72*a83);
+  a33=(a33+a81);
+  a12=(a45*a12);
+  a81=(a50*a62);
+  a12=(a12+a81);
+  a12=(a49*a12);
+  a33=(a33+a12);
+  if (res[1]!=0) res[1][30]=a33;
+  a76=(2.*a76);
+  a37=(a37*a76);
+  a76=(a39*a37);
+  a33=(a71*a07);
+  a12=(a72*a33);
+  a76=(a76+a12);
+  a45=(a45*a41);
+  a50=(a50*a20);
+  a45=(a45+a50);
+  a49=(a49*a45);
+  a76=(a76+a49);
+  if (res[1]!=0) res[1][31]=a76;
+  a76=arg[2]? arg[2][34] : 0;
+  if (res[1]!=0) res[1][32]=a76;
+  a56=(a38*a56);
+  a76=(a71*a64);
+  a49=(a74*a76);
+  a56=(a56-a49);
+  a49=(2.*a39);
+  a45=arg[2]? arg[2][23] : 0;
+  a45=(a57*a45);
+  a68=(a51*a68);
+  a45=(a45+a68);
+  a28=(a46*a28);
+  a45=(a45+a28);
+  a45=(a49*a45);
+  a56=(a56+a45);
+  a45=(a57*a74);
+  a28=(a71*a45);
+  a68=(a66*a28);
+  a56=(a56-a68);
+  if (res[1]!=0) res[1][33]=a56;
+  a47=(a38*a47);
+  a56=(a71*a17);
+  a68=(a74*a56);
+  a47=(a47-a68);
+  a06=(a51*a06);
+  a75=(a46*a75);
+  a06=(a06+a75);
+  a06=(a49*a06);
+  a47=(a47+a06);
+  if (res[1]!=0) res[1][34]=a47;
+  a82=(a38*a82);
+  a47=(a71*a21);
+  a06=(a74*a47);
+  a82=(a82-a06);
+  a78=(a51*a78);
+  a62=(a46*a62);
+  a78=(a78+a62);
+  a78=(a49*a78);
+  a82=(a82+a78);
+  if (res[1]!=0) res[1][35]=a82;
+  a37=(a38*a37);
+  a82=(a71*a07);
+  a78=(a74*a82);
+  a37=(a37-a78);
+  a51=(a51*a32);
+  a46=(a46*a20);
+  a51=(a51+a46);
+  a49=(a49*a51);
+  a37=(a37+a49);
+  if (res[1]!=0) res[1][36]=a37;
+  a37=arg[2]? arg[2][37] : 0;
+  if (res[1]!=0) res[1][37]=a37;
+  a11=(2.*a11);
+  a37=(a57*a10);
+  a11=(a11*a37);
+  if (res[1]!=0) res[1][38]=a11;
+  a11=(a07*a29);
+  a37=(a21*a13);
+  a11=(a11-a37);
+  a11=(a10*a11);
+  if (res[1]!=0) res[1][39]=a11;
+  a11=(a17*a13);
+  a37=(a07*a30);
+  a11=(a11-a37);
+  a11=(a10*a11);
+  if (res[1]!=0) res[1][40]=a11;
+  a11=(a21*a30);
+  a37=(a17*a29);
+  a11=(a11-a37);
+  a11=(a10*a11);
+  if (res[1]!=0) res[1][41]=a11;
+  a15=(2.*a15);
+  a11=(a57*a10);
+  a15=(a15*a11);
+  if (res[1]!=0) res[1][42]=a15;
+  a15=(a14*a29);
+  a11=(a23*a13);
+  a15=(a15-a11);
+  a15=(a10*a15);
+  if (res[1]!=0) res[1][43]=a15;
+  a15=(a25*a13);
+  a11=(a14*a30);
+  a15=(a15-a11);
+  a15=(a10*a15);
+  if (res[1]!=0) res[1][44]=a15;
+  a15=(a23*a30);
+  a11=(a25*a29);
+  a15=(a15-a11);
+  a15=(a10*a15);
+  if (res[1]!=0) res[1][45]=a15;
+  a19=(2.*a19);
+  a15=(a57*a10);
+  a19=(a19*a15);
+  if (res[1]!=0) res[1][46]=a19;
+  a19=(a18*a29);
+  a15=(a24*a13);
+  a19=(a19-a15);
+  a19=(a10*a19);
+  if (res[1]!=0) res[1][47]=a19;
+  a13=(a26*a13);
+  a19=(a18*a30);
+  a13=(a13-a19);
+  a13=(a10*a13);
+  if (res[1]!=0) res[1][48]=a13;
+  a30=(a24*a30);
+  a29=(a26*a29);
+  a30=(a30-a29);
+  a10=(a10*a30);
+  if (res[1]!=0) res[1][49]=a10;
+  a52=(a57*a52);
+  a64=(a67*a64);
+  a52=(a52+a64);
+  a31=(a38*a31);
+  a52=(a52+a31);
+  a28=(a39*a28);
+  a52=(a52-a28);
+  a58=(a34*a58);
+  a52=(a52+a58);
+  a77=(a35*a77);
+  a52=(a52-a77);
+  if (res[1]!=0) res[1][50]=a52;
+  a17=(a67*a17);
+  if (res[1]!=0) res[1][51]=a17;
+  a21=(a67*a21);
+  if (res[1]!=0) res[1][52]=a21;
+  a67=(a67*a07);
+  if (res[1]!=0) res[1][53]=a67;
+  a67=(a36*a04);
+  a53=(a57*a53);
+  a67=(a67+a53);
+  a53=(a48*a02);
+  a67=(a67+a53);
+  if (res[1]!=0) res[1][54]=a67;
+  a67=(a36*a26);
+  a53=(a48*a25);
+  a67=(a67+a53);
+  if (res[1]!=0) res[1][55]=a67;
+  a67=(a36*a24);
+  a53=(a48*a23);
+  a67=(a67+a53);
+  if (res[1]!=0) res[1][56]=a67;
+  a67=(a36*a18);
+  a48=(a48*a14);
+  a67=(a67+a48);
+  if (res[1]!=0) res[1][57]=a67;
+  a40=(a57*a40);
+  a04=(a42*a04);
+  a40=(a40+a04);
+  a02=(a36*a02);
+  a40=(a40+a02);
+  if (res[1]!=0) res[1][58]=a40;
+  a26=(a42*a26);
+  a25=(a36*a25);
+  a26=(a26+a25);
+  if (res[1]!=0) res[1][59]=a26;
+  a24=(a42*a24);
+  a23=(a36*a23);
+  a24=(a24+a23);
+  if (res[1]!=0) res[1][60]=a24;
+  a42=(a42*a18);
+  a36=(a36*a14);
+  a42=(a42+a36);
+  if (res[1]!=0) res[1][61]=a42;
+  a42=arg[2]? arg[2][16] : 0;
+  a73=(a42*a73);
+  a36=(a35*a66);
+  a36=(a69*a36);
+  a73=(a73-a36);
+  a73=(a57*a73);
+  a05=(a35*a05);
+  a73=(a73-a05);
+  a42=(a42*a43);
+  a73=(a73+a42);
+  if (res[1]!=0) res[1][62]=a73;
+  a84=(a35*a84);
+  a84=(-a84);
+  if (res[1]!=0) res[1][63]=a84;
+  a00=(a35*a00);
+  a00=(-a00);
+  if (res[1]!=0) res[1][64]=a00;
+  a35=(a35*a01);
+  a35=(-a35);
+  if (res[1]!=0) res[1][65]=a35;
+  a27=(a34*a27);
+  a35=arg[2]? arg[2][17] : 0;
+  a70=(a35*a70);
+  a01=(a34*a66);
+  a69=(a69*a01);
+  a70=(a70+a69);
+  a70=(a57*a70);
+  a27=(a27+a70);
+  a35=(a35*a03);
+  a27=(a27+a35);
+  if (res[1]!=0) res[1][66]=a27;
+  a60=(a34*a60);
+  if (res[1]!=0) res[1][67]=a60;
+  a54=(a34*a54);
+  if (res[1]!=0) res[1][68]=a54;
+  a34=(a34*a08);
+  if (res[1]!=0) res[1][69]=a34;
+  a34=arg[2]? arg[2][18] : 0;
+  a74=(a34*a74);
+  a08=(a39*a66);
+  a08=(a71*a08);
+  a74=(a74-a08);
+  a74=(a57*a74);
+  a76=(a39*a76);
+  a74=(a74-a76);
+  a34=(a34*a45);
+  a74=(a74+a34);
+  if (res[1]!=0) res[1][70]=a74;
+  a56=(a39*a56);
+  a56=(-a56);
+  if (res[1]!=0) res[1][71]=a56;
+  a47=(a39*a47);
+  a47=(-a47);
+  if (res[1]!=0) res[1][72]=a47;
+  a39=(a39*a82);
+  a39=(-a39);
+  if (res[1]!=0) res[1][73]=a39;
+  a79=(a38*a79);
+  a39=arg[2]? arg[2][19] : 0;
+  a72=(a39*a72);
+  a66=(a38*a66);
+  a71=(a71*a66);
+  a72=(a72+a71);
+  a57=(a57*a72);
+  a79=(a79+a57);
+  a39=(a39*a44);
+  a79=(a79+a39);
+  if (res[1]!=0) res[1][74]=a79;
+  a22=(a38*a22);
+  if (res[1]!=0) res[1][75]=a22;
+  a83=(a38*a83);
+  if (res[1]!=0) res[1][76]=a83;
+  a38=(a38*a33);
+  if (res[1]!=0) res[1][77]=a38;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_free_beam_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int jac_free_beam_outputs_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void jac_free_beam_outputs_release(int mem) { (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void jac_free_beam_outputs_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_free_beam_outputs_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_free_beam_outputs_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_free_beam_outputs_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real jac_free_beam_outputs_default_in(casadi_int i) { (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_free_beam_outputs_name_in(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "p";
+    case 3: return "u";
+    case 4: return "out_y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_free_beam_outputs_name_out(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return "jac_y_t";
+    case 1: return "jac_y_x";
+    case 2: return "jac_y_p";
+    case 3: return "jac_y_u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_free_beam_outputs_sparsity_in(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
+    case 3: return casadi_s3;
+    case 4: return casadi_s27;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_free_beam_outputs_sparsity_out(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return casadi_s27;
+    case 1: return casadi_s28;
+    case 2: return casadi_s29;
+    case 3: return casadi_s30;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int jac_free_beam_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_free_beam_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
@@ -5061,7 +6102,7 @@ CASADI_SYMBOL_EXPORT void free_beam_mass_incref(void) {
 CASADI_SYMBOL_EXPORT void free_beam_mass_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int free_beam_mass_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int free_beam_mass_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int free_beam_mass_n_out(void) { return 1;}
 
@@ -5076,6 +6117,7 @@ CASADI_SYMBOL_EXPORT const char* free_beam_mass_name_in(casadi_int i) { (void)i;
     case 0: return "t";
     case 1: return "x";
     case 2: return "p";
+    case 3: return "u";
     default: return 0;
   }
 }
@@ -5092,19 +6134,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* free_beam_mass_sparsity_in(casadi_int i) 
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* free_beam_mass_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s27;
+    case 0: return casadi_s31;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_mass_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -5112,7 +6155,7 @@ CASADI_SYMBOL_EXPORT int free_beam_mass_work(casadi_int *sz_arg, casadi_int* sz_
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_mass_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
@@ -5120,8 +6163,8 @@ CASADI_SYMBOL_EXPORT int free_beam_mass_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* free_beam_ode:(t,x[21],z[0],p[51],u[0])->(ode[21],alg[0],quad[0],zero[0]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+4, w0, *w3=w+55, *w4=w+65;
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real **res1=res+4, w0, *w4=w+55, *w5=w+65;
   const casadi_real **arg1=arg+5, *wr1, *wr2;
   /* #0: @0 = input[0][0] */
   w0 = arg[0] ? arg[0][0] : 0;
@@ -5129,22 +6172,24 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   wr1 = arg[1] ? arg[1] : casadi_zeros;
   /* #2: @2 = input[3][0] */
   wr2 = arg[3] ? arg[3] : casadi_zeros;
-  /* #3: {@3, @4} = free_beam_solve(@0, @1, @2) */
+  /* #3: @3 = 0x1 */
+  /* #4: {@4, @5} = free_beam_solve(@0, @1, @2, @3) */
   arg1[0]=(&w0);
   arg1[1]=wr1;
   arg1[2]=wr2;
-  res1[0]=w3;
-  res1[1]=w4;
+  arg1[3]=0;
+  res1[0]=w4;
+  res1[1]=w5;
   if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
-  /* #4: output[0][0] = @4 */
-  casadi_copy(w4, 11, res[0]);
-  /* #5: output[0][1] = @3 */
-  if (res[0]) casadi_copy(w3, 10, res[0]+11);
+  /* #5: output[0][0] = @5 */
+  casadi_copy(w5, 11, res[0]);
+  /* #6: output[0][1] = @4 */
+  if (res[0]) casadi_copy(w4, 10, res[0]+11);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_ode_checkout(void) {
@@ -5195,9 +6240,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* free_beam_ode_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s4;
+    case 2: return casadi_s3;
     case 3: return casadi_s2;
-    case 4: return casadi_s4;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
@@ -5205,15 +6250,15 @@ CASADI_SYMBOL_EXPORT const casadi_int* free_beam_ode_sparsity_in(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* free_beam_ode_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
     case 0: return casadi_s1;
-    case 1: return casadi_s4;
-    case 2: return casadi_s4;
-    case 3: return casadi_s4;
+    case 1: return casadi_s3;
+    case 2: return casadi_s3;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 8;
+  if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 6;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 76;
@@ -5221,15 +6266,15 @@ CASADI_SYMBOL_EXPORT int free_beam_ode_work(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 6*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 76*sizeof(casadi_real);
   return 0;
 }
 
-/* free_beam_outputs:(t,x[21],p[51])->(y[5]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+/* free_beam_outputs:(t,x[21],p[51],u[0])->(y[5]) */
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29;
@@ -5502,7 +6547,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_outputs_checkout(void) {
@@ -5518,7 +6563,7 @@ CASADI_SYMBOL_EXPORT void free_beam_outputs_incref(void) {
 CASADI_SYMBOL_EXPORT void free_beam_outputs_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int free_beam_outputs_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int free_beam_outputs_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int free_beam_outputs_n_out(void) { return 1;}
 
@@ -5533,6 +6578,7 @@ CASADI_SYMBOL_EXPORT const char* free_beam_outputs_name_in(casadi_int i) { (void
     case 0: return "t";
     case 1: return "x";
     case 2: return "p";
+    case 3: return "u";
     default: return 0;
   }
 }
@@ -5549,19 +6595,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* free_beam_outputs_sparsity_in(casadi_int 
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* free_beam_outputs_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s28;
+    case 0: return casadi_s32;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -5569,18 +6616,18 @@ CASADI_SYMBOL_EXPORT int free_beam_outputs_work(casadi_int *sz_arg, casadi_int* 
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* free_beam_rk4:(x[21],t,h,p[51])->(x_next[21]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+/* free_beam_rk4:(x[21],t,h,p[51],u[0])->(x_next[21]) */
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i;
-  casadi_real **res1=res+1, *rr, *w00=w+149, w01, w02, w03, *w06=w+170, w07, w08, *w09=w+191, *w10=w+212;
-  const casadi_real **arg1=arg+4, *cr, *cs, *wr00, *wr05;
+  casadi_real **res1=res+1, *rr, *w00=w+149, w01, w02, w03, *w07=w+170, w08, w09, *w10=w+191, *w11=w+212;
+  const casadi_real **arg1=arg+5, *cr, *cs, *wr00, *wr05;
   /* #0: @0 = input[0][0] */
   wr00 = arg[0] ? arg[0] : casadi_zeros;
   /* #1: @1 = input[2][0] */
@@ -5594,84 +6641,64 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   /* #5: @4 = 0x1 */
   /* #6: @5 = input[3][0] */
   wr05 = arg[3] ? arg[3] : casadi_zeros;
-  /* #7: {@6, NULL, NULL, NULL} = free_beam_ode(@3, @0, @4, @5, @4) */
+  /* #7: @6 = 0x1 */
+  /* #8: {@7, NULL, NULL, NULL} = free_beam_ode(@3, @0, @4, @5, @6) */
   arg1[0]=(&w03);
   arg1[1]=wr00;
   arg1[2]=0;
   arg1[3]=wr05;
   arg1[4]=0;
-  res1[0]=w06;
+  res1[0]=w07;
   res1[1]=0;
   res1[2]=0;
   res1[3]=0;
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
-  /* #8: @7 = 2 */
-  w07 = 2.;
-  /* #9: @7 = (@1/@7) */
-  w07  = (w01/w07);
-  /* #10: @7 = (@3+@7) */
-  w07  = (w03+w07);
-  /* #11: @8 = 2 */
+  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @8 = 2 */
   w08 = 2.;
-  /* #12: @8 = (@1/@8) */
+  /* #10: @8 = (@1/@8) */
   w08  = (w01/w08);
-  /* #13: @9 = (@8*@6) */
-  for (i=0, rr=w09, cs=w06; i<21; ++i) (*rr++)  = (w08*(*cs++));
-  /* #14: @9 = (@0+@9) */
-  for (i=0, rr=w09, cr=wr00, cs=w09; i<21; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #15: {@10, NULL, NULL, NULL} = free_beam_ode(@7, @9, @4, @5, @4) */
-  arg1[0]=(&w07);
-  arg1[1]=w09;
-  arg1[2]=0;
-  arg1[3]=wr05;
-  arg1[4]=0;
-  res1[0]=w10;
-  res1[1]=0;
-  res1[2]=0;
-  res1[3]=0;
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
-  /* #16: @9 = (2.*@10) */
-  for (i=0, rr=w09, cs=w10; i<21; ++i) *rr++ = (2.* *cs++ );
-  /* #17: @6 = (@6+@9) */
-  for (i=0, rr=w06, cs=w09; i<21; ++i) (*rr++) += (*cs++);
-  /* #18: @7 = 2 */
-  w07 = 2.;
-  /* #19: @7 = (@1/@7) */
-  w07  = (w01/w07);
-  /* #20: @7 = (@3+@7) */
-  w07  = (w03+w07);
-  /* #21: @8 = 2 */
-  w08 = 2.;
-  /* #22: @8 = (@1/@8) */
-  w08  = (w01/w08);
-  /* #23: @10 = (@8*@10) */
-  for (i=0, rr=w10, cs=w10; i<21; ++i) (*rr++)  = (w08*(*cs++));
-  /* #24: @10 = (@0+@10) */
+  /* #11: @8 = (@3+@8) */
+  w08  = (w03+w08);
+  /* #12: @9 = 2 */
+  w09 = 2.;
+  /* #13: @9 = (@1/@9) */
+  w09  = (w01/w09);
+  /* #14: @10 = (@9*@7) */
+  for (i=0, rr=w10, cs=w07; i<21; ++i) (*rr++)  = (w09*(*cs++));
+  /* #15: @10 = (@0+@10) */
   for (i=0, rr=w10, cr=wr00, cs=w10; i<21; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #25: {@9, NULL, NULL, NULL} = free_beam_ode(@7, @10, @4, @5, @4) */
-  arg1[0]=(&w07);
+  /* #16: {@11, NULL, NULL, NULL} = free_beam_ode(@8, @10, @4, @5, @6) */
+  arg1[0]=(&w08);
   arg1[1]=w10;
   arg1[2]=0;
   arg1[3]=wr05;
   arg1[4]=0;
-  res1[0]=w09;
+  res1[0]=w11;
   res1[1]=0;
   res1[2]=0;
   res1[3]=0;
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
-  /* #26: @10 = (2.*@9) */
-  for (i=0, rr=w10, cs=w09; i<21; ++i) *rr++ = (2.* *cs++ );
-  /* #27: @6 = (@6+@10) */
-  for (i=0, rr=w06, cs=w10; i<21; ++i) (*rr++) += (*cs++);
-  /* #28: @3 = (@3+@1) */
-  w03 += w01;
-  /* #29: @9 = (@1*@9) */
-  for (i=0, rr=w09, cs=w09; i<21; ++i) (*rr++)  = (w01*(*cs++));
-  /* #30: @9 = (@0+@9) */
-  for (i=0, rr=w09, cr=wr00, cs=w09; i<21; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #31: {@10, NULL, NULL, NULL} = free_beam_ode(@3, @9, @4, @5, @4) */
-  arg1[0]=(&w03);
-  arg1[1]=w09;
+  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  /* #17: @10 = (2.*@11) */
+  for (i=0, rr=w10, cs=w11; i<21; ++i) *rr++ = (2.* *cs++ );
+  /* #18: @7 = (@7+@10) */
+  for (i=0, rr=w07, cs=w10; i<21; ++i) (*rr++) += (*cs++);
+  /* #19: @8 = 2 */
+  w08 = 2.;
+  /* #20: @8 = (@1/@8) */
+  w08  = (w01/w08);
+  /* #21: @8 = (@3+@8) */
+  w08  = (w03+w08);
+  /* #22: @9 = 2 */
+  w09 = 2.;
+  /* #23: @9 = (@1/@9) */
+  w09  = (w01/w09);
+  /* #24: @11 = (@9*@11) */
+  for (i=0, rr=w11, cs=w11; i<21; ++i) (*rr++)  = (w09*(*cs++));
+  /* #25: @11 = (@0+@11) */
+  for (i=0, rr=w11, cr=wr00, cs=w11; i<21; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #26: {@10, NULL, NULL, NULL} = free_beam_ode(@8, @11, @4, @5, @6) */
+  arg1[0]=(&w08);
+  arg1[1]=w11;
   arg1[2]=0;
   arg1[3]=wr05;
   arg1[4]=0;
@@ -5679,20 +6706,41 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[1]=0;
   res1[2]=0;
   res1[3]=0;
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
-  /* #32: @6 = (@6+@10) */
-  for (i=0, rr=w06, cs=w10; i<21; ++i) (*rr++) += (*cs++);
-  /* #33: @6 = (@2*@6) */
-  for (i=0, rr=w06, cs=w06; i<21; ++i) (*rr++)  = (w02*(*cs++));
-  /* #34: @0 = (@0+@6) */
-  for (i=0, rr=w00, cr=wr00, cs=w06; i<21; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #35: output[0][0] = @0 */
+  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  /* #27: @11 = (2.*@10) */
+  for (i=0, rr=w11, cs=w10; i<21; ++i) *rr++ = (2.* *cs++ );
+  /* #28: @7 = (@7+@11) */
+  for (i=0, rr=w07, cs=w11; i<21; ++i) (*rr++) += (*cs++);
+  /* #29: @3 = (@3+@1) */
+  w03 += w01;
+  /* #30: @10 = (@1*@10) */
+  for (i=0, rr=w10, cs=w10; i<21; ++i) (*rr++)  = (w01*(*cs++));
+  /* #31: @10 = (@0+@10) */
+  for (i=0, rr=w10, cr=wr00, cs=w10; i<21; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #32: {@11, NULL, NULL, NULL} = free_beam_ode(@3, @10, @4, @5, @6) */
+  arg1[0]=(&w03);
+  arg1[1]=w10;
+  arg1[2]=0;
+  arg1[3]=wr05;
+  arg1[4]=0;
+  res1[0]=w11;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  /* #33: @7 = (@7+@11) */
+  for (i=0, rr=w07, cs=w11; i<21; ++i) (*rr++) += (*cs++);
+  /* #34: @7 = (@2*@7) */
+  for (i=0, rr=w07, cs=w07; i<21; ++i) (*rr++)  = (w02*(*cs++));
+  /* #35: @0 = (@0+@7) */
+  for (i=0, rr=w00, cr=wr00, cs=w07; i<21; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #36: output[0][0] = @0 */
   casadi_copy(w00, 21, res[0]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_rk4_checkout(void) {
@@ -5708,7 +6756,7 @@ CASADI_SYMBOL_EXPORT void free_beam_rk4_incref(void) {
 CASADI_SYMBOL_EXPORT void free_beam_rk4_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int free_beam_rk4_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int free_beam_rk4_n_in(void) { return 5;}
 
 CASADI_SYMBOL_EXPORT casadi_int free_beam_rk4_n_out(void) { return 1;}
 
@@ -5724,6 +6772,7 @@ CASADI_SYMBOL_EXPORT const char* free_beam_rk4_name_in(casadi_int i) { (void)i;
     case 1: return "t";
     case 2: return "h";
     case 3: return "p";
+    case 4: return "u";
     default: return 0;
   }
 }
@@ -5741,6 +6790,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* free_beam_rk4_sparsity_in(casadi_int i) {
     case 1: return casadi_s0;
     case 2: return casadi_s0;
     case 3: return casadi_s2;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
@@ -5753,7 +6803,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* free_beam_rk4_sparsity_out(casadi_int i) 
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 12;
+  if (sz_arg) *sz_arg = 14;
   if (sz_res) *sz_res = 7;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 233;
@@ -5761,7 +6811,7 @@ CASADI_SYMBOL_EXPORT int free_beam_rk4_work(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 CASADI_SYMBOL_EXPORT int free_beam_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 7*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 233*sizeof(casadi_real);

@@ -90,7 +90,7 @@ const char *const free_beam_y_names[FREE_BEAM_NY] = {
 };
 
 int free_beam_eval_accel(const double *t, const double *x, const double *p, double *z) {
-  static const casadi_real *arg[6];
+  static const casadi_real *arg[8];
   static casadi_real *res[3];
   static casadi_int iw[1];
   static casadi_real w[138];
@@ -98,6 +98,7 @@ int free_beam_eval_accel(const double *t, const double *x, const double *p, doub
   arg[0] = t;
   arg[1] = x;
   arg[2] = p;
+  arg[3] = NULL;
   res[0] = z;
   mem = free_beam_accel_checkout();
   flag = free_beam_accel(arg, res, iw, w, mem);
@@ -127,7 +128,7 @@ int free_beam_eval_dae(const double *t, const double *x, const double *z, const 
 }
 
 int free_beam_eval_force(const double *t, const double *x, const double *p, double *f) {
-  static const casadi_real *arg[3];
+  static const casadi_real *arg[4];
   static casadi_real *res[1];
   static casadi_int iw[1];
   static casadi_real w[38];
@@ -135,6 +136,7 @@ int free_beam_eval_force(const double *t, const double *x, const double *p, doub
   arg[0] = t;
   arg[1] = x;
   arg[2] = p;
+  arg[3] = NULL;
   res[0] = f;
   mem = free_beam_force_checkout();
   flag = free_beam_force(arg, res, iw, w, mem);
@@ -143,7 +145,7 @@ int free_beam_eval_force(const double *t, const double *x, const double *p, doub
 }
 
 int free_beam_eval_mass(const double *t, const double *x, const double *p, double *M) {
-  static const casadi_real *arg[3];
+  static const casadi_real *arg[4];
   static casadi_real *res[1];
   static casadi_int iw[1];
   static casadi_real w[15];
@@ -151,6 +153,7 @@ int free_beam_eval_mass(const double *t, const double *x, const double *p, doubl
   arg[0] = t;
   arg[1] = x;
   arg[2] = p;
+  arg[3] = NULL;
   res[0] = M;
   mem = free_beam_mass_checkout();
   flag = free_beam_mass(arg, res, iw, w, mem);
@@ -159,7 +162,7 @@ int free_beam_eval_mass(const double *t, const double *x, const double *p, doubl
 }
 
 int free_beam_eval_ode(const double *t, const double *x, const double *p, double *ode) {
-  static const casadi_real *arg[8];
+  static const casadi_real *arg[9];
   static casadi_real *res[6];
   static casadi_int iw[1];
   static casadi_real w[149];
@@ -180,7 +183,7 @@ int free_beam_eval_ode(const double *t, const double *x, const double *p, double
 }
 
 int free_beam_eval_outputs(const double *t, const double *x, const double *p, double *y) {
-  static const casadi_real *arg[3];
+  static const casadi_real *arg[4];
   static casadi_real *res[1];
   static casadi_int iw[1];
   static casadi_real w[30];
@@ -188,6 +191,7 @@ int free_beam_eval_outputs(const double *t, const double *x, const double *p, do
   arg[0] = t;
   arg[1] = x;
   arg[2] = p;
+  arg[3] = NULL;
   res[0] = y;
   mem = free_beam_outputs_checkout();
   flag = free_beam_outputs(arg, res, iw, w, mem);
@@ -196,7 +200,7 @@ int free_beam_eval_outputs(const double *t, const double *x, const double *p, do
 }
 
 int free_beam_eval_rk4(const double *x, const double *t, const double *h, const double *p, double *x_next) {
-  static const casadi_real *arg[12];
+  static const casadi_real *arg[14];
   static casadi_real *res[7];
   static casadi_int iw[1];
   static casadi_real w[289];
@@ -205,6 +209,7 @@ int free_beam_eval_rk4(const double *x, const double *t, const double *h, const 
   arg[1] = t;
   arg[2] = h;
   arg[3] = p;
+  arg[4] = NULL;
   res[0] = x_next;
   mem = free_beam_rk4_checkout();
   flag = free_beam_rk4(arg, res, iw, w, mem);
@@ -214,7 +219,7 @@ int free_beam_eval_rk4(const double *x, const double *t, const double *h, const 
 
 int free_beam_rk4_integrate(const double *x0, double t0, double h, long n_steps, long stride,
                              const double *p, double *out) {
-  static const casadi_real *arg[12];
+  static const casadi_real *arg[14];
   static casadi_real *res[7];
   static casadi_int iw[1];
   static casadi_real w[289];
@@ -228,6 +233,7 @@ int free_beam_rk4_integrate(const double *x0, double t0, double h, long n_steps,
   arg[1] = &t;
   arg[2] = &hh;
   arg[3] = p;
+  arg[4] = NULL;
   res[0] = xn;
   mem = free_beam_rk4_checkout();
   for (k = 0; k < n_steps; ++k) {

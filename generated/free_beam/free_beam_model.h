@@ -20,6 +20,7 @@ extern "C" {
 #define FREE_BEAM_NY 5
 #define FREE_BEAM_NQ 11
 #define FREE_BEAM_NW 10
+#define FREE_BEAM_NU 0
 
 extern const char *const free_beam_x_names[FREE_BEAM_NX];
 extern const char *const free_beam_p_names[FREE_BEAM_NP];

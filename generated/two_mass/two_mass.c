@@ -36,6 +36,7 @@ extern "C" {
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
+#define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -73,6 +74,7 @@ extern "C" {
 #define casadi_s25 CASADI_PREFIX(s25)
 #define casadi_s26 CASADI_PREFIX(s26)
 #define casadi_s27 CASADI_PREFIX(s27)
+#define casadi_s28 CASADI_PREFIX(s28)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
@@ -351,8 +353,8 @@ CASADI_SYMBOL_EXPORT int two_mass_casadi_real_size(void) { return (int) sizeof(c
 static const casadi_int casadi_s0[3] = {1, 1, 1};
 static const casadi_int casadi_s1[3] = {8, 1, 1};
 static const casadi_int casadi_s2[3] = {27, 1, 1};
-static const casadi_int casadi_s3[3] = {4, 1, 1};
-static const casadi_int casadi_s4[3] = {0, 1, 1};
+static const casadi_int casadi_s3[3] = {0, 1, 1};
+static const casadi_int casadi_s4[3] = {4, 1, 1};
 static const casadi_int casadi_s5[4] = {8, 1, 0, 0};
 static const casadi_int casadi_s6[4] = {4, 1, 0, 0};
 static const casadi_int casadi_s7[19] = 
@@ -421,12 +423,17 @@ static const casadi_int casadi_s26[51] =
   5, 6, 7, 0, 1, 2, 3, 4,
   5, 6, 7, 0, 1, 2, 3, 4,
   5, 6, 7};
-static const casadi_int casadi_s27[3] = {4, 4, 1};
+static const casadi_int casadi_s27[25] = 
+  {4, 8, 0, 1, 2, 3, 6, 8,
+  10, 13, 14, 3, 3, 3, 0, 2,
+  3, 2, 3, 2, 3, 1, 2, 3,
+  2};
+static const casadi_int casadi_s28[3] = {4, 4, 1};
 
 static const casadi_real casadi_zeros[27] = 
   {0.};
 
-/* two_mass_solve:(t,x[8],p[27])->(z[4],qdot[4]) */
+/* two_mass_solve:(t,x[8],p[27],u[0])->(z[4],qdot[4]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[1]? arg[1][6] : 0;
@@ -485,25 +492,27 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-/* two_mass_accel:(t,x[8],p[27])->(z[4]) */
+/* two_mass_accel:(t,x[8],p[27],u[0])->(z[4]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, w0, *w3=w+10;
-  const casadi_real **arg1=arg+3, *wr1, *wr2;
+  casadi_real **res1=res+1, w0, *w4=w+10;
+  const casadi_real **arg1=arg+4, *wr1, *wr2;
   /* #0: @0 = input[0][0] */
   w0 = arg[0] ? arg[0][0] : 0;
   /* #1: @1 = input[1][0] */
   wr1 = arg[1] ? arg[1] : casadi_zeros;
   /* #2: @2 = input[2][0] */
   wr2 = arg[2] ? arg[2] : casadi_zeros;
-  /* #3: {@3, NULL} = two_mass_solve(@0, @1, @2) */
+  /* #3: @3 = 0x1 */
+  /* #4: {@4, NULL} = two_mass_solve(@0, @1, @2, @3) */
   arg1[0]=(&w0);
   arg1[1]=wr1;
   arg1[2]=wr2;
-  res1[0]=w3;
+  arg1[3]=0;
+  res1[0]=w4;
   res1[1]=0;
   if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
-  /* #4: output[0][0] = @3 */
-  casadi_copy(w3, 4, res[0]);
+  /* #5: output[0][0] = @4 */
+  casadi_copy(w4, 4, res[0]);
   return 0;
 }
 
@@ -524,7 +533,7 @@ CASADI_SYMBOL_EXPORT void two_mass_accel_incref(void) {
 CASADI_SYMBOL_EXPORT void two_mass_accel_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int two_mass_accel_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int two_mass_accel_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int two_mass_accel_n_out(void) { return 1;}
 
@@ -539,6 +548,7 @@ CASADI_SYMBOL_EXPORT const char* two_mass_accel_name_in(casadi_int i) { (void)i;
     case 0: return "t";
     case 1: return "x";
     case 2: return "p";
+    case 3: return "u";
     default: return 0;
   }
 }
@@ -555,19 +565,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* two_mass_accel_sparsity_in(casadi_int i) 
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_accel_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_accel_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 6;
+  if (sz_arg) *sz_arg = 8;
   if (sz_res) *sz_res = 3;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 14;
@@ -575,7 +586,7 @@ CASADI_SYMBOL_EXPORT int two_mass_accel_work(casadi_int *sz_arg, casadi_int* sz_
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_accel_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 6*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 3*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 14*sizeof(casadi_real);
@@ -708,9 +719,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* two_mass_dae_sparsity_in(casadi_int i) { 
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s3;
+    case 2: return casadi_s4;
     case 3: return casadi_s2;
-    case 4: return casadi_s4;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
@@ -718,9 +729,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* two_mass_dae_sparsity_in(casadi_int i) { 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_dae_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
     case 0: return casadi_s1;
-    case 1: return casadi_s3;
-    case 2: return casadi_s4;
-    case 3: return casadi_s4;
+    case 1: return casadi_s4;
+    case 2: return casadi_s3;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
@@ -741,7 +752,7 @@ CASADI_SYMBOL_EXPORT int two_mass_dae_work_bytes(casadi_int *sz_arg, casadi_int*
   return 0;
 }
 
-/* two_mass_force:(t,x[8],p[27])->(f[4]) */
+/* two_mass_force:(t,x[8],p[27],u[0])->(f[4]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4;
   a0=arg[2]? arg[2][0] : 0;
@@ -794,7 +805,7 @@ CASADI_SYMBOL_EXPORT void two_mass_force_incref(void) {
 CASADI_SYMBOL_EXPORT void two_mass_force_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int two_mass_force_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int two_mass_force_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int two_mass_force_n_out(void) { return 1;}
 
@@ -809,6 +820,7 @@ CASADI_SYMBOL_EXPORT const char* two_mass_force_name_in(casadi_int i) { (void)i;
     case 0: return "t";
     case 1: return "x";
     case 2: return "p";
+    case 3: return "u";
     default: return 0;
   }
 }
@@ -825,19 +837,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* two_mass_force_sparsity_in(casadi_int i) 
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_force_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_force_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -845,7 +858,7 @@ CASADI_SYMBOL_EXPORT int two_mass_force_work(casadi_int *sz_arg, casadi_int* sz_
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_force_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
@@ -1018,13 +1031,13 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_dae_sparsity_in(casadi_int i
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s3;
+    case 2: return casadi_s4;
     case 3: return casadi_s2;
-    case 4: return casadi_s4;
+    case 4: return casadi_s3;
     case 5: return casadi_s5;
     case 6: return casadi_s6;
-    case 7: return casadi_s4;
-    case 8: return casadi_s4;
+    case 7: return casadi_s3;
+    case 8: return casadi_s3;
     default: return 0;
   }
 }
@@ -1041,12 +1054,12 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_dae_sparsity_out(casadi_int 
     case 7: return casadi_s12;
     case 8: return casadi_s13;
     case 9: return casadi_s14;
-    case 10: return casadi_s4;
+    case 10: return casadi_s3;
     case 11: return casadi_s15;
     case 12: return casadi_s16;
     case 13: return casadi_s17;
     case 14: return casadi_s18;
-    case 15: return casadi_s4;
+    case 15: return casadi_s3;
     case 16: return casadi_s15;
     case 17: return casadi_s16;
     case 18: return casadi_s17;
@@ -1071,7 +1084,7 @@ CASADI_SYMBOL_EXPORT int jac_two_mass_dae_work_bytes(casadi_int *sz_arg, casadi_
   return 0;
 }
 
-/* two_mass_alg_x:(i0,i1[8],i2[4],i3[27])->(o0[4x8,9nz],o1[4x8,8nz]) */
+/* two_mass_alg_x:(i0,i1[8],i2[4],i3[27],i4[0])->(o0[4x8,9nz],o1[4x8,8nz],o2[4x0]) */
 static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=arg[2]? arg[2][2] : 0;
@@ -1150,7 +1163,7 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   return 0;
 }
 
-/* two_mass_mass:(t,x[8],p[27])->(M[4x4]) */
+/* two_mass_mass:(t,x[8],p[27],u[0])->(M[4x4]) */
 static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3;
   a0=arg[2]? arg[2][0] : 0;
@@ -1187,8 +1200,8 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 /* jac_two_mass_ode:(t,x[8],z[0],p[27],u[0],out_ode[8x1,0nz],out_alg[0],out_quad[0],out_zero[0])->(jac_ode_t[8x1,0nz],jac_ode_x[8x8,40nz],jac_ode_z[8x0],jac_ode_p[8x27,0nz],jac_ode_u[8x0],jac_alg_t[0],jac_alg_x[0x8],jac_alg_z[],jac_alg_p[0x27],jac_alg_u[],jac_quad_t[0],jac_quad_x[0x8],jac_quad_z[],jac_quad_p[0x27],jac_quad_u[],jac_zero_t[0],jac_zero_x[0x8],jac_zero_z[],jac_zero_p[0x27],jac_zero_u[]) */
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i, j;
-  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, **res1=res+20, *rr, w00, *w03=w+32, *w04=w+36, *w05=w+45, *w06=w+53, *w07=w+61;
-  casadi_real *w08=w+93, *w09=w+109, *w10=w+141, *w11=w+181;
+  casadi_real *qr_beta, *qr_r, *qr_v, *qr_w, **res1=res+20, *rr, w00, *w04=w+32, *w05=w+36, *w06=w+45, *w07=w+53, *w08=w+61;
+  casadi_real *w09=w+93, *w10=w+109, *w11=w+141, *w12=w+181;
   const casadi_real **arg1=arg+9, *cs, *ss, *wr01, *wr02;
   /* #0: @0 = input[0][0] */
   w00 = arg[0] ? arg[0][0] : 0;
@@ -1196,52 +1209,57 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   wr01 = arg[1] ? arg[1] : casadi_zeros;
   /* #2: @2 = input[3][0] */
   wr02 = arg[3] ? arg[3] : casadi_zeros;
-  /* #3: {@3, NULL} = two_mass_solve(@0, @1, @2) */
+  /* #3: @3 = 0x1 */
+  /* #4: {@4, NULL} = two_mass_solve(@0, @1, @2, @3) */
   arg1[0]=(&w00);
   arg1[1]=wr01;
   arg1[2]=wr02;
-  res1[0]=w03;
+  arg1[3]=0;
+  res1[0]=w04;
   res1[1]=0;
   if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
-  /* #4: {@4, @5} = two_mass_alg_x(@0, @1, @3, @2) */
+  /* #5: {@5, @6, NULL} = two_mass_alg_x(@0, @1, @4, @2, @3) */
   arg1[0]=(&w00);
   arg1[1]=wr01;
-  arg1[2]=w03;
+  arg1[2]=w04;
   arg1[3]=wr02;
-  res1[0]=w04;
-  res1[1]=w05;
+  arg1[4]=0;
+  res1[0]=w05;
+  res1[1]=w06;
+  res1[2]=0;
   if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
-  /* #5: @6 = @5' */
-  casadi_trans(w05,casadi_s20, w06, casadi_s19, iw);
-  /* #6: @7 = dense(@4) */
-  casadi_densify(w04, casadi_s11, w07, 0);
-  /* #7: @8 = two_mass_mass(@0, @1, @2) */
+  /* #6: @7 = @6' */
+  casadi_trans(w06,casadi_s20, w07, casadi_s19, iw);
+  /* #7: @8 = dense(@5) */
+  casadi_densify(w05, casadi_s11, w08, 0);
+  /* #8: @9 = two_mass_mass(@0, @1, @2, @3) */
   arg1[0]=(&w00);
   arg1[1]=wr01;
   arg1[2]=wr02;
-  res1[0]=w08;
+  arg1[3]=0;
+  res1[0]=w09;
   if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
-  /* #8: @7 = (@8\@7) */
-  rr = w07;
-  ss = w08;
+  /* #9: @8 = (@9\@8) */
+  rr = w08;
+  ss = w09;
   qr_v = w;
   qr_r = w+10;
   qr_beta = w+20;
   qr_w = w+24;
   casadi_qr(casadi_s22, ss, qr_w, casadi_s23, qr_v, casadi_s24, qr_r, qr_beta, casadi_s21, casadi_s21);
   casadi_qr_solve(rr, 8, 0, casadi_s23, qr_v, casadi_s24, qr_r, qr_beta, casadi_s21, casadi_s21, qr_w);
-  /* #9: @7 = (-@7) */
-  for (i=0, rr=w07, cs=w07; i<32; ++i) *rr++ = (- *cs++ );
-  /* #10: @9 = @7' */
-  for (i=0, rr=w09, cs=w07; i<8; ++i) for (j=0; j<4; ++j) rr[i+j*8] = *cs++;
-  /* #11: @10 = horzcat(@6, @9) */
-  rr=w10;
-  for (i=0, cs=w06; i<8; ++i) *rr++ = *cs++;
-  for (i=0, cs=w09; i<32; ++i) *rr++ = *cs++;
-  /* #12: @11 = @10' */
-  casadi_trans(w10,casadi_s26, w11, casadi_s25, iw);
-  /* #13: output[1][0] = @11 */
-  casadi_copy(w11, 40, res[1]);
+  /* #10: @8 = (-@8) */
+  for (i=0, rr=w08, cs=w08; i<32; ++i) *rr++ = (- *cs++ );
+  /* #11: @10 = @8' */
+  for (i=0, rr=w10, cs=w08; i<8; ++i) for (j=0; j<4; ++j) rr[i+j*8] = *cs++;
+  /* #12: @11 = horzcat(@7, @10) */
+  rr=w11;
+  for (i=0, cs=w07; i<8; ++i) *rr++ = *cs++;
+  for (i=0, cs=w10; i<32; ++i) *rr++ = *cs++;
+  /* #13: @12 = @11' */
+  casadi_trans(w11,casadi_s26, w12, casadi_s25, iw);
+  /* #14: output[1][0] = @12 */
+  casadi_copy(w12, 40, res[1]);
   return 0;
 }
 
@@ -1317,13 +1335,13 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_ode_sparsity_in(casadi_int i
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s4;
+    case 2: return casadi_s3;
     case 3: return casadi_s2;
-    case 4: return casadi_s4;
+    case 4: return casadi_s3;
     case 5: return casadi_s5;
-    case 6: return casadi_s4;
-    case 7: return casadi_s4;
-    case 8: return casadi_s4;
+    case 6: return casadi_s3;
+    case 7: return casadi_s3;
+    case 8: return casadi_s3;
     default: return 0;
   }
 }
@@ -1335,17 +1353,17 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_ode_sparsity_out(casadi_int 
     case 2: return casadi_s10;
     case 3: return casadi_s9;
     case 4: return casadi_s10;
-    case 5: return casadi_s4;
+    case 5: return casadi_s3;
     case 6: return casadi_s15;
     case 7: return casadi_s18;
     case 8: return casadi_s17;
     case 9: return casadi_s18;
-    case 10: return casadi_s4;
+    case 10: return casadi_s3;
     case 11: return casadi_s15;
     case 12: return casadi_s18;
     case 13: return casadi_s17;
     case 14: return casadi_s18;
-    case 15: return casadi_s4;
+    case 15: return casadi_s3;
     case 16: return casadi_s15;
     case 17: return casadi_s18;
     case 18: return casadi_s17;
@@ -1355,18 +1373,250 @@ CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_ode_sparsity_out(casadi_int 
 }
 
 CASADI_SYMBOL_EXPORT int jac_two_mass_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 13;
-  if (sz_res) *sz_res = 22;
+  if (sz_arg) *sz_arg = 14;
+  if (sz_res) *sz_res = 23;
   if (sz_iw) *sz_iw = 9;
   if (sz_w) *sz_w = 221;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int jac_two_mass_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 13*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 22*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 23*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 9*sizeof(casadi_int);
   if (sz_w) *sz_w = 221*sizeof(casadi_real);
+  return 0;
+}
+
+/* jac_two_mass_outputs:(t,x[8],p[27],u[0],out_y[4x1,0nz])->(jac_y_t[4x1,0nz],jac_y_x[4x8,14nz],jac_y_p[4x27,0nz],jac_y_u[4x0]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20;
+  a00=arg[1]? arg[1][2] : 0;
+  a01=sin(a00);
+  a02=arg[2]? arg[2][0] : 0;
+  a03=arg[1]? arg[1][4] : 0;
+  a04=(a02*a03);
+  a05=(a01*a04);
+  a06=1.;
+  a07=cos(a00);
+  a07=(a06-a07);
+  a08=(a06-a07);
+  a09=arg[1]? arg[1][5] : 0;
+  a10=(a02*a09);
+  a11=(a08*a10);
+  a05=(a05+a11);
+  if (res[1]!=0) res[1][0]=a05;
+  a07=(a06-a07);
+  a05=(a07*a04);
+  a11=(a01*a10);
+  a05=(a05-a11);
+  a05=(-a05);
+  if (res[1]!=0) res[1][1]=a05;
+  a05=sin(a00);
+  a11=arg[1]? arg[1][1] : 0;
+  a12=(a04*a11);
+  a13=arg[1]? arg[1][0] : 0;
+  a14=(a10*a13);
+  a12=(a12-a14);
+  a05=(a05*a12);
+  a00=cos(a00);
+  a10=(a10*a11);
+  a04=(a04*a13);
+  a10=(a10+a04);
+  a00=(a00*a10);
+  a05=(a05+a00);
+  if (res[1]!=0) res[1][2]=a05;
+  a05=arg[2]? arg[2][23] : 0;
+  a00=arg[2]? arg[2][20] : 0;
+  a10=arg[1]? arg[1][3] : 0;
+  a04=(a05*a10);
+  a00=(a00+a04);
+  a04=arg[2]? arg[2][11] : 0;
+  a00=(a00-a04);
+  a04=arg[2]? arg[2][14] : 0;
+  a12=(a04*a10);
+  a00=(a00-a12);
+  a12=arg[2]? arg[2][18] : 0;
+  a14=arg[2]? arg[2][21] : 0;
+  a15=(a14*a10);
+  a12=(a12+a15);
+  a15=arg[2]? arg[2][9] : 0;
+  a12=(a12-a15);
+  a15=arg[2]? arg[2][12] : 0;
+  a16=(a15*a10);
+  a12=(a12-a16);
+  a16=casadi_sq(a12);
+  a17=arg[2]? arg[2][19] : 0;
+  a18=arg[2]? arg[2][22] : 0;
+  a19=(a18*a10);
+  a17=(a17+a19);
+  a19=arg[2]? arg[2][10] : 0;
+  a17=(a17-a19);
+  a19=arg[2]? arg[2][13] : 0;
+  a20=(a19*a10);
+  a17=(a17-a20);
+  a20=casadi_sq(a17);
+  a16=(a16+a20);
+  a20=casadi_sq(a00);
+  a16=(a16+a20);
+  a16=sqrt(a16);
+  a00=(a00/a16);
+  a05=(a05*a00);
+  a04=(a04*a00);
+  a05=(a05-a04);
+  a17=(a17/a16);
+  a19=(a19*a17);
+  a05=(a05-a19);
+  a18=(a18*a17);
+  a05=(a05+a18);
+  a12=(a12/a16);
+  a15=(a15*a12);
+  a05=(a05-a15);
+  a14=(a14*a12);
+  a05=(a05+a14);
+  if (res[1]!=0) res[1][3]=a05;
+  a05=(2.*a10);
+  a14=5.0000000000000000e-01;
+  a12=arg[2]? arg[2][8] : 0;
+  a12=(a14*a12);
+  a15=arg[2]? arg[2][6] : 0;
+  a16=arg[1]? arg[1][6] : 0;
+  a18=casadi_sq(a16);
+  a18=(a14*a18);
+  a17=(a15*a18);
+  a12=(a12+a17);
+  a12=(a05*a12);
+  a17=arg[2]? arg[2][4] : 0;
+  a18=(a17*a18);
+  a12=(a12+a18);
+  if (res[1]!=0) res[1][4]=a12;
+  a12=(a15*a16);
+  a05=(a05*a12);
+  a12=(a17*a16);
+  a05=(a05+a12);
+  if (res[1]!=0) res[1][5]=a05;
+  a03=(2.*a03);
+  a05=(a14*a02);
+  a03=(a03*a05);
+  if (res[1]!=0) res[1][6]=a03;
+  a03=(a01*a13);
+  a07=(a07*a11);
+  a03=(a03-a07);
+  a03=(a02*a03);
+  if (res[1]!=0) res[1][7]=a03;
+  a09=(2.*a09);
+  a03=(a14*a02);
+  a09=(a09*a03);
+  if (res[1]!=0) res[1][8]=a09;
+  a01=(a01*a11);
+  a08=(a08*a13);
+  a01=(a01+a08);
+  a02=(a02*a01);
+  if (res[1]!=0) res[1][9]=a02;
+  if (res[1]!=0) res[1][10]=a06;
+  a16=(2.*a16);
+  a06=arg[2]? arg[2][2] : 0;
+  a17=(a17*a10);
+  a06=(a06+a17);
+  a10=casadi_sq(a10);
+  a15=(a15*a10);
+  a06=(a06+a15);
+  a15=(a14*a06);
+  a16=(a16*a15);
+  if (res[1]!=0) res[1][11]=a16;
+  if (res[1]!=0) res[1][12]=a06;
+  a06=arg[1]? arg[1][7] : 0;
+  a06=(2.*a06);
+  a16=arg[2]? arg[2][7] : 0;
+  a14=(a14*a16);
+  a06=(a06*a14);
+  if (res[1]!=0) res[1][13]=a06;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_two_mass_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int jac_two_mass_outputs_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void jac_two_mass_outputs_release(int mem) { (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void jac_two_mass_outputs_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void jac_two_mass_outputs_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_two_mass_outputs_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int jac_two_mass_outputs_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real jac_two_mass_outputs_default_in(casadi_int i) { (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_two_mass_outputs_name_in(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return "t";
+    case 1: return "x";
+    case 2: return "p";
+    case 3: return "u";
+    case 4: return "out_y";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* jac_two_mass_outputs_name_out(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return "jac_y_t";
+    case 1: return "jac_y_x";
+    case 2: return "jac_y_p";
+    case 3: return "jac_y_u";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_outputs_sparsity_in(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s1;
+    case 2: return casadi_s2;
+    case 3: return casadi_s3;
+    case 4: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* jac_two_mass_outputs_sparsity_out(casadi_int i) { (void)i;
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s27;
+    case 2: return casadi_s13;
+    case 3: return casadi_s14;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int jac_two_mass_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int jac_two_mass_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
@@ -1387,7 +1637,7 @@ CASADI_SYMBOL_EXPORT void two_mass_mass_incref(void) {
 CASADI_SYMBOL_EXPORT void two_mass_mass_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int two_mass_mass_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int two_mass_mass_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int two_mass_mass_n_out(void) { return 1;}
 
@@ -1402,6 +1652,7 @@ CASADI_SYMBOL_EXPORT const char* two_mass_mass_name_in(casadi_int i) { (void)i;
     case 0: return "t";
     case 1: return "x";
     case 2: return "p";
+    case 3: return "u";
     default: return 0;
   }
 }
@@ -1418,19 +1669,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* two_mass_mass_sparsity_in(casadi_int i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_mass_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s27;
+    case 0: return casadi_s28;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_mass_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1438,7 +1690,7 @@ CASADI_SYMBOL_EXPORT int two_mass_mass_work(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_mass_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
@@ -1446,8 +1698,8 @@ CASADI_SYMBOL_EXPORT int two_mass_mass_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* two_mass_ode:(t,x[8],z[0],p[27],u[0])->(ode[8],alg[0],quad[0],zero[0]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+4, w0, *w3=w+10, *w4=w+14;
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real **res1=res+4, w0, *w4=w+10, *w5=w+14;
   const casadi_real **arg1=arg+5, *wr1, *wr2;
   /* #0: @0 = input[0][0] */
   w0 = arg[0] ? arg[0][0] : 0;
@@ -1455,22 +1707,24 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   wr1 = arg[1] ? arg[1] : casadi_zeros;
   /* #2: @2 = input[3][0] */
   wr2 = arg[3] ? arg[3] : casadi_zeros;
-  /* #3: {@3, @4} = two_mass_solve(@0, @1, @2) */
+  /* #3: @3 = 0x1 */
+  /* #4: {@4, @5} = two_mass_solve(@0, @1, @2, @3) */
   arg1[0]=(&w0);
   arg1[1]=wr1;
   arg1[2]=wr2;
-  res1[0]=w3;
-  res1[1]=w4;
+  arg1[3]=0;
+  res1[0]=w4;
+  res1[1]=w5;
   if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
-  /* #4: output[0][0] = @4 */
-  casadi_copy(w4, 4, res[0]);
-  /* #5: output[0][1] = @3 */
-  if (res[0]) casadi_copy(w3, 4, res[0]+4);
+  /* #5: output[0][0] = @5 */
+  casadi_copy(w5, 4, res[0]);
+  /* #6: output[0][1] = @4 */
+  if (res[0]) casadi_copy(w4, 4, res[0]+4);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_ode(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_ode_checkout(void) {
@@ -1521,9 +1775,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* two_mass_ode_sparsity_in(casadi_int i) { 
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s4;
+    case 2: return casadi_s3;
     case 3: return casadi_s2;
-    case 4: return casadi_s4;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
@@ -1531,15 +1785,15 @@ CASADI_SYMBOL_EXPORT const casadi_int* two_mass_ode_sparsity_in(casadi_int i) { 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_ode_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
     case 0: return casadi_s1;
-    case 1: return casadi_s4;
-    case 2: return casadi_s4;
-    case 3: return casadi_s4;
+    case 1: return casadi_s3;
+    case 2: return casadi_s3;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 8;
+  if (sz_arg) *sz_arg = 9;
   if (sz_res) *sz_res = 6;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 18;
@@ -1547,15 +1801,15 @@ CASADI_SYMBOL_EXPORT int two_mass_ode_work(casadi_int *sz_arg, casadi_int* sz_re
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 8*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 9*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 6*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 18*sizeof(casadi_real);
   return 0;
 }
 
-/* two_mass_outputs:(t,x[8],p[27])->(y[4]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+/* two_mass_outputs:(t,x[8],p[27],u[0])->(y[4]) */
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[2]? arg[2][18] : 0;
   a1=arg[2]? arg[2][21] : 0;
@@ -1665,7 +1919,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_outputs_checkout(void) {
@@ -1681,7 +1935,7 @@ CASADI_SYMBOL_EXPORT void two_mass_outputs_incref(void) {
 CASADI_SYMBOL_EXPORT void two_mass_outputs_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int two_mass_outputs_n_in(void) { return 3;}
+CASADI_SYMBOL_EXPORT casadi_int two_mass_outputs_n_in(void) { return 4;}
 
 CASADI_SYMBOL_EXPORT casadi_int two_mass_outputs_n_out(void) { return 1;}
 
@@ -1696,6 +1950,7 @@ CASADI_SYMBOL_EXPORT const char* two_mass_outputs_name_in(casadi_int i) { (void)
     case 0: return "t";
     case 1: return "x";
     case 2: return "p";
+    case 3: return "u";
     default: return 0;
   }
 }
@@ -1712,19 +1967,20 @@ CASADI_SYMBOL_EXPORT const casadi_int* two_mass_outputs_sparsity_in(casadi_int i
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s2;
+    case 3: return casadi_s3;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* two_mass_outputs_sparsity_out(casadi_int i) { (void)i;
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s4;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3;
+  if (sz_arg) *sz_arg = 4;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
@@ -1732,18 +1988,18 @@ CASADI_SYMBOL_EXPORT int two_mass_outputs_work(casadi_int *sz_arg, casadi_int* s
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;
 }
 
-/* two_mass_rk4:(x[8],t,h,p[27])->(x_next[8]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+/* two_mass_rk4:(x[8],t,h,p[27],u[0])->(x_next[8]) */
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) { (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i;
-  casadi_real **res1=res+1, *rr, *w00=w+54, w01, w02, w03, *w06=w+62, w07, w08, *w09=w+70, *w10=w+78;
-  const casadi_real **arg1=arg+4, *cr, *cs, *wr00, *wr05;
+  casadi_real **res1=res+1, *rr, *w00=w+54, w01, w02, w03, *w07=w+62, w08, w09, *w10=w+70, *w11=w+78;
+  const casadi_real **arg1=arg+5, *cr, *cs, *wr00, *wr05;
   /* #0: @0 = input[0][0] */
   wr00 = arg[0] ? arg[0] : casadi_zeros;
   /* #1: @1 = input[2][0] */
@@ -1757,84 +2013,64 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   /* #5: @4 = 0x1 */
   /* #6: @5 = input[3][0] */
   wr05 = arg[3] ? arg[3] : casadi_zeros;
-  /* #7: {@6, NULL, NULL, NULL} = two_mass_ode(@3, @0, @4, @5, @4) */
+  /* #7: @6 = 0x1 */
+  /* #8: {@7, NULL, NULL, NULL} = two_mass_ode(@3, @0, @4, @5, @6) */
   arg1[0]=(&w03);
   arg1[1]=wr00;
   arg1[2]=0;
   arg1[3]=wr05;
   arg1[4]=0;
-  res1[0]=w06;
+  res1[0]=w07;
   res1[1]=0;
   res1[2]=0;
   res1[3]=0;
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
-  /* #8: @7 = 2 */
-  w07 = 2.;
-  /* #9: @7 = (@1/@7) */
-  w07  = (w01/w07);
-  /* #10: @7 = (@3+@7) */
-  w07  = (w03+w07);
-  /* #11: @8 = 2 */
+  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  /* #9: @8 = 2 */
   w08 = 2.;
-  /* #12: @8 = (@1/@8) */
+  /* #10: @8 = (@1/@8) */
   w08  = (w01/w08);
-  /* #13: @9 = (@8*@6) */
-  for (i=0, rr=w09, cs=w06; i<8; ++i) (*rr++)  = (w08*(*cs++));
-  /* #14: @9 = (@0+@9) */
-  for (i=0, rr=w09, cr=wr00, cs=w09; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #15: {@10, NULL, NULL, NULL} = two_mass_ode(@7, @9, @4, @5, @4) */
-  arg1[0]=(&w07);
-  arg1[1]=w09;
-  arg1[2]=0;
-  arg1[3]=wr05;
-  arg1[4]=0;
-  res1[0]=w10;
-  res1[1]=0;
-  res1[2]=0;
-  res1[3]=0;
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
-  /* #16: @9 = (2.*@10) */
-  for (i=0, rr=w09, cs=w10; i<8; ++i) *rr++ = (2.* *cs++ );
-  /* #17: @6 = (@6+@9) */
-  for (i=0, rr=w06, cs=w09; i<8; ++i) (*rr++) += (*cs++);
-  /* #18: @7 = 2 */
-  w07 = 2.;
-  /* #19: @7 = (@1/@7) */
-  w07  = (w01/w07);
-  /* #20: @7 = (@3+@7) */
-  w07  = (w03+w07);
-  /* #21: @8 = 2 */
-  w08 = 2.;
-  /* #22: @8 = (@1/@8) */
-  w08  = (w01/w08);
-  /* #23: @10 = (@8*@10) */
-  for (i=0, rr=w10, cs=w10; i<8; ++i) (*rr++)  = (w08*(*cs++));
-  /* #24: @10 = (@0+@10) */
+  /* #11: @8 = (@3+@8) */
+  w08  = (w03+w08);
+  /* #12: @9 = 2 */
+  w09 = 2.;
+  /* #13: @9 = (@1/@9) */
+  w09  = (w01/w09);
+  /* #14: @10 = (@9*@7) */
+  for (i=0, rr=w10, cs=w07; i<8; ++i) (*rr++)  = (w09*(*cs++));
+  /* #15: @10 = (@0+@10) */
   for (i=0, rr=w10, cr=wr00, cs=w10; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #25: {@9, NULL, NULL, NULL} = two_mass_ode(@7, @10, @4, @5, @4) */
-  arg1[0]=(&w07);
+  /* #16: {@11, NULL, NULL, NULL} = two_mass_ode(@8, @10, @4, @5, @6) */
+  arg1[0]=(&w08);
   arg1[1]=w10;
   arg1[2]=0;
   arg1[3]=wr05;
   arg1[4]=0;
-  res1[0]=w09;
+  res1[0]=w11;
   res1[1]=0;
   res1[2]=0;
   res1[3]=0;
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
-  /* #26: @10 = (2.*@9) */
-  for (i=0, rr=w10, cs=w09; i<8; ++i) *rr++ = (2.* *cs++ );
-  /* #27: @6 = (@6+@10) */
-  for (i=0, rr=w06, cs=w10; i<8; ++i) (*rr++) += (*cs++);
-  /* #28: @3 = (@3+@1) */
-  w03 += w01;
-  /* #29: @9 = (@1*@9) */
-  for (i=0, rr=w09, cs=w09; i<8; ++i) (*rr++)  = (w01*(*cs++));
-  /* #30: @9 = (@0+@9) */
-  for (i=0, rr=w09, cr=wr00, cs=w09; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #31: {@10, NULL, NULL, NULL} = two_mass_ode(@3, @9, @4, @5, @4) */
-  arg1[0]=(&w03);
-  arg1[1]=w09;
+  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  /* #17: @10 = (2.*@11) */
+  for (i=0, rr=w10, cs=w11; i<8; ++i) *rr++ = (2.* *cs++ );
+  /* #18: @7 = (@7+@10) */
+  for (i=0, rr=w07, cs=w10; i<8; ++i) (*rr++) += (*cs++);
+  /* #19: @8 = 2 */
+  w08 = 2.;
+  /* #20: @8 = (@1/@8) */
+  w08  = (w01/w08);
+  /* #21: @8 = (@3+@8) */
+  w08  = (w03+w08);
+  /* #22: @9 = 2 */
+  w09 = 2.;
+  /* #23: @9 = (@1/@9) */
+  w09  = (w01/w09);
+  /* #24: @11 = (@9*@11) */
+  for (i=0, rr=w11, cs=w11; i<8; ++i) (*rr++)  = (w09*(*cs++));
+  /* #25: @11 = (@0+@11) */
+  for (i=0, rr=w11, cr=wr00, cs=w11; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #26: {@10, NULL, NULL, NULL} = two_mass_ode(@8, @11, @4, @5, @6) */
+  arg1[0]=(&w08);
+  arg1[1]=w11;
   arg1[2]=0;
   arg1[3]=wr05;
   arg1[4]=0;
@@ -1842,20 +2078,41 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[1]=0;
   res1[2]=0;
   res1[3]=0;
-  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
-  /* #32: @6 = (@6+@10) */
-  for (i=0, rr=w06, cs=w10; i<8; ++i) (*rr++) += (*cs++);
-  /* #33: @6 = (@2*@6) */
-  for (i=0, rr=w06, cs=w06; i<8; ++i) (*rr++)  = (w02*(*cs++));
-  /* #34: @0 = (@0+@6) */
-  for (i=0, rr=w00, cr=wr00, cs=w06; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #35: output[0][0] = @0 */
+  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  /* #27: @11 = (2.*@10) */
+  for (i=0, rr=w11, cs=w10; i<8; ++i) *rr++ = (2.* *cs++ );
+  /* #28: @7 = (@7+@11) */
+  for (i=0, rr=w07, cs=w11; i<8; ++i) (*rr++) += (*cs++);
+  /* #29: @3 = (@3+@1) */
+  w03 += w01;
+  /* #30: @10 = (@1*@10) */
+  for (i=0, rr=w10, cs=w10; i<8; ++i) (*rr++)  = (w01*(*cs++));
+  /* #31: @10 = (@0+@10) */
+  for (i=0, rr=w10, cr=wr00, cs=w10; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #32: {@11, NULL, NULL, NULL} = two_mass_ode(@3, @10, @4, @5, @6) */
+  arg1[0]=(&w03);
+  arg1[1]=w10;
+  arg1[2]=0;
+  arg1[3]=wr05;
+  arg1[4]=0;
+  res1[0]=w11;
+  res1[1]=0;
+  res1[2]=0;
+  res1[3]=0;
+  if (casadi_f9(arg1, res1, iw, w, 0)) return 1;
+  /* #33: @7 = (@7+@11) */
+  for (i=0, rr=w07, cs=w11; i<8; ++i) (*rr++) += (*cs++);
+  /* #34: @7 = (@2*@7) */
+  for (i=0, rr=w07, cs=w07; i<8; ++i) (*rr++)  = (w02*(*cs++));
+  /* #35: @0 = (@0+@7) */
+  for (i=0, rr=w00, cr=wr00, cs=w07; i<8; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #36: output[0][0] = @0 */
   casadi_copy(w00, 8, res[0]);
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_rk4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_rk4_checkout(void) {
@@ -1871,7 +2128,7 @@ CASADI_SYMBOL_EXPORT void two_mass_rk4_incref(void) {
 CASADI_SYMBOL_EXPORT void two_mass_rk4_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int two_mass_rk4_n_in(void) { return 4;}
+CASADI_SYMBOL_EXPORT casadi_int two_mass_rk4_n_in(void) { return 5;}
 
 CASADI_SYMBOL_EXPORT casadi_int two_mass_rk4_n_out(void) { return 1;}
 
@@ -1887,6 +2144,7 @@ CASADI_SYMBOL_EXPORT const char* two_mass_rk4_name_in(casadi_int i) { (void)i;
     case 1: return "t";
     case 2: return "h";
     case 3: return "p";
+    case 4: return "u";
     default: return 0;
   }
 }
@@ -1904,6 +2162,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* two_mass_rk4_sparsity_in(casadi_int i) { 
     case 1: return casadi_s0;
     case 2: return casadi_s0;
     case 3: return casadi_s2;
+    case 4: return casadi_s3;
     default: return 0;
   }
 }
@@ -1916,7 +2175,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* two_mass_rk4_sparsity_out(casadi_int i) {
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 12;
+  if (sz_arg) *sz_arg = 14;
   if (sz_res) *sz_res = 7;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 86;
@@ -1924,7 +2183,7 @@ CASADI_SYMBOL_EXPORT int two_mass_rk4_work(casadi_int *sz_arg, casadi_int* sz_re
 }
 
 CASADI_SYMBOL_EXPORT int two_mass_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) { (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 12*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 7*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 86*sizeof(casadi_real);

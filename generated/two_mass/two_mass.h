@@ -31,7 +31,7 @@ const casadi_int* two_mass_accel_sparsity_in(casadi_int i);
 const casadi_int* two_mass_accel_sparsity_out(casadi_int i);
 int two_mass_accel_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int two_mass_accel_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define two_mass_accel_SZ_ARG 6
+#define two_mass_accel_SZ_ARG 8
 #define two_mass_accel_SZ_RES 3
 #define two_mass_accel_SZ_IW 0
 #define two_mass_accel_SZ_W 14
@@ -67,7 +67,7 @@ const casadi_int* two_mass_force_sparsity_in(casadi_int i);
 const casadi_int* two_mass_force_sparsity_out(casadi_int i);
 int two_mass_force_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int two_mass_force_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define two_mass_force_SZ_ARG 3
+#define two_mass_force_SZ_ARG 4
 #define two_mass_force_SZ_RES 1
 #define two_mass_force_SZ_IW 0
 #define two_mass_force_SZ_W 0
@@ -103,10 +103,28 @@ const casadi_int* jac_two_mass_ode_sparsity_in(casadi_int i);
 const casadi_int* jac_two_mass_ode_sparsity_out(casadi_int i);
 int jac_two_mass_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int jac_two_mass_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define jac_two_mass_ode_SZ_ARG 13
-#define jac_two_mass_ode_SZ_RES 22
+#define jac_two_mass_ode_SZ_ARG 14
+#define jac_two_mass_ode_SZ_RES 23
 #define jac_two_mass_ode_SZ_IW 9
 #define jac_two_mass_ode_SZ_W 221
+int jac_two_mass_outputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int jac_two_mass_outputs_checkout(void);
+void jac_two_mass_outputs_release(int mem);
+void jac_two_mass_outputs_incref(void);
+void jac_two_mass_outputs_decref(void);
+casadi_int jac_two_mass_outputs_n_in(void);
+casadi_int jac_two_mass_outputs_n_out(void);
+casadi_real jac_two_mass_outputs_default_in(casadi_int i);
+const char* jac_two_mass_outputs_name_in(casadi_int i);
+const char* jac_two_mass_outputs_name_out(casadi_int i);
+const casadi_int* jac_two_mass_outputs_sparsity_in(casadi_int i);
+const casadi_int* jac_two_mass_outputs_sparsity_out(casadi_int i);
+int jac_two_mass_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int jac_two_mass_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define jac_two_mass_outputs_SZ_ARG 5
+#define jac_two_mass_outputs_SZ_RES 4
+#define jac_two_mass_outputs_SZ_IW 0
+#define jac_two_mass_outputs_SZ_W 0
 int two_mass_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int two_mass_mass_checkout(void);
 void two_mass_mass_release(int mem);
@@ -121,7 +139,7 @@ const casadi_int* two_mass_mass_sparsity_in(casadi_int i);
 const casadi_int* two_mass_mass_sparsity_out(casadi_int i);
 int two_mass_mass_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int two_mass_mass_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define two_mass_mass_SZ_ARG 3
+#define two_mass_mass_SZ_ARG 4
 #define two_mass_mass_SZ_RES 1
 #define two_mass_mass_SZ_IW 0
 #define two_mass_mass_SZ_W 0
@@ -139,7 +157,7 @@ const casadi_int* two_mass_ode_sparsity_in(casadi_int i);
 const casadi_int* two_mass_ode_sparsity_out(casadi_int i);
 int two_mass_ode_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int two_mass_ode_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define two_mass_ode_SZ_ARG 8
+#define two_mass_ode_SZ_ARG 9
 #define two_mass_ode_SZ_RES 6
 #define two_mass_ode_SZ_IW 0
 #define two_mass_ode_SZ_W 18
@@ -157,7 +175,7 @@ const casadi_int* two_mass_outputs_sparsity_in(casadi_int i);
 const casadi_int* two_mass_outputs_sparsity_out(casadi_int i);
 int two_mass_outputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int two_mass_outputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define two_mass_outputs_SZ_ARG 3
+#define two_mass_outputs_SZ_ARG 4
 #define two_mass_outputs_SZ_RES 1
 #define two_mass_outputs_SZ_IW 0
 #define two_mass_outputs_SZ_W 0
@@ -175,7 +193,7 @@ const casadi_int* two_mass_rk4_sparsity_in(casadi_int i);
 const casadi_int* two_mass_rk4_sparsity_out(casadi_int i);
 int two_mass_rk4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int two_mass_rk4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define two_mass_rk4_SZ_ARG 12
+#define two_mass_rk4_SZ_ARG 14
 #define two_mass_rk4_SZ_RES 7
 #define two_mass_rk4_SZ_IW 0
 #define two_mass_rk4_SZ_W 86

@@ -52,7 +52,7 @@ const char *const two_mass_y_names[TWO_MASS_NY] = {
 };
 
 int two_mass_eval_accel(const double *t, const double *x, const double *p, double *z) {
-  static const casadi_real *arg[6];
+  static const casadi_real *arg[8];
   static casadi_real *res[3];
   static casadi_int iw[1];
   static casadi_real w[50];
@@ -60,6 +60,7 @@ int two_mass_eval_accel(const double *t, const double *x, const double *p, doubl
   arg[0] = t;
   arg[1] = x;
   arg[2] = p;
+  arg[3] = NULL;
   res[0] = z;
   mem = two_mass_accel_checkout();
   flag = two_mass_accel(arg, res, iw, w, mem);
@@ -89,7 +90,7 @@ int two_mass_eval_dae(const double *t, const double *x, const double *z, const d
 }
 
 int two_mass_eval_force(const double *t, const double *x, const double *p, double *f) {
-  static const casadi_real *arg[3];
+  static const casadi_real *arg[4];
   static casadi_real *res[1];
   static casadi_int iw[1];
   static casadi_real w[5];
@@ -97,6 +98,7 @@ int two_mass_eval_force(const double *t, const double *x, const double *p, doubl
   arg[0] = t;
   arg[1] = x;
   arg[2] = p;
+  arg[3] = NULL;
   res[0] = f;
   mem = two_mass_force_checkout();
   flag = two_mass_force(arg, res, iw, w, mem);
@@ -105,7 +107,7 @@ int two_mass_eval_force(const double *t, const double *x, const double *p, doubl
 }
 
 int two_mass_eval_mass(const double *t, const double *x, const double *p, double *M) {
-  static const casadi_real *arg[3];
+  static const casadi_real *arg[4];
   static casadi_real *res[1];
   static casadi_int iw[1];
   static casadi_real w[4];
@@ -113,6 +115,7 @@ int two_mass_eval_mass(const double *t, const double *x, const double *p, double
   arg[0] = t;
   arg[1] = x;
   arg[2] = p;
+  arg[3] = NULL;
   res[0] = M;
   mem = two_mass_mass_checkout();
   flag = two_mass_mass(arg, res, iw, w, mem);
@@ -121,7 +124,7 @@ int two_mass_eval_mass(const double *t, const double *x, const double *p, double
 }
 
 int two_mass_eval_ode(const double *t, const double *x, const double *p, double *ode) {
-  static const casadi_real *arg[8];
+  static const casadi_real *arg[9];
   static casadi_real *res[6];
   static casadi_int iw[1];
   static casadi_real w[54];
@@ -142,7 +145,7 @@ int two_mass_eval_ode(const double *t, const double *x, const double *p, double 
 }
 
 int two_mass_eval_outputs(const double *t, const double *x, const double *p, double *y) {
-  static const casadi_real *arg[3];
+  static const casadi_real *arg[4];
   static casadi_real *res[1];
   static casadi_int iw[1];
   static casadi_real w[10];
@@ -150,6 +153,7 @@ int two_mass_eval_outputs(const double *t, const double *x, const double *p, dou
   arg[0] = t;
   arg[1] = x;
   arg[2] = p;
+  arg[3] = NULL;
   res[0] = y;
   mem = two_mass_outputs_checkout();
   flag = two_mass_outputs(arg, res, iw, w, mem);
@@ -158,7 +162,7 @@ int two_mass_eval_outputs(const double *t, const double *x, const double *p, dou
 }
 
 int two_mass_eval_rk4(const double *x, const double *t, const double *h, const double *p, double *x_next) {
-  static const casadi_real *arg[12];
+  static const casadi_real *arg[14];
   static casadi_real *res[7];
   static casadi_int iw[1];
   static casadi_real w[118];
@@ -167,6 +171,7 @@ int two_mass_eval_rk4(const double *x, const double *t, const double *h, const d
   arg[1] = t;
   arg[2] = h;
   arg[3] = p;
+  arg[4] = NULL;
   res[0] = x_next;
   mem = two_mass_rk4_checkout();
   flag = two_mass_rk4(arg, res, iw, w, mem);
@@ -176,7 +181,7 @@ int two_mass_eval_rk4(const double *x, const double *t, const double *h, const d
 
 int two_mass_rk4_integrate(const double *x0, double t0, double h, long n_steps, long stride,
                              const double *p, double *out) {
-  static const casadi_real *arg[12];
+  static const casadi_real *arg[14];
   static casadi_real *res[7];
   static casadi_int iw[1];
   static casadi_real w[118];
@@ -190,6 +195,7 @@ int two_mass_rk4_integrate(const double *x0, double t0, double h, long n_steps, 
   arg[1] = &t;
   arg[2] = &hh;
   arg[3] = p;
+  arg[4] = NULL;
   res[0] = xn;
   mem = two_mass_rk4_checkout();
   for (k = 0; k < n_steps; ++k) {

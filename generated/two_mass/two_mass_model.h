@@ -20,6 +20,7 @@ extern "C" {
 #define TWO_MASS_NY 4
 #define TWO_MASS_NQ 4
 #define TWO_MASS_NW 4
+#define TWO_MASS_NU 0
 
 extern const char *const two_mass_x_names[TWO_MASS_NX];
 extern const char *const two_mass_p_names[TWO_MASS_NP];
