@@ -9,13 +9,18 @@ generated code", so that a new module, or a change to a helper such as
 
 A cached directory is reused only when its ``manifest.json`` parses, its digest
 is the scene's, and :func:`verify_library` holds (the library has the size and
-SHA-256 recorded after compilation); anything else is rebuilt.
+SHA-256 recorded after compilation); anything else is rebuilt. Temporaries a killed build left
+there are removed at the next look (:func:`clean_stale_temporaries`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import logging
+import os
+import re
+import shutil
+import time
 from pathlib import Path
 
 from .manifest import Manifest, file_sha256
@@ -103,10 +108,74 @@ def verify_library(directory: str | Path, manifest: Manifest) -> bool:
     return lib.stat().st_size == manifest.library_size and file_sha256(lib) == manifest.library_sha256
 
 
+_TEMP = re.compile(r"^\..+?\.(\d+)\.[a-z0-9_]{8}(\.[A-Za-z0-9]+)?$")   # atomic_output: .<name>.<pid>.<rand><suffix>
+_OLD_TEMP = re.compile(r"^\.(lib.+\.[a-z0-9_]{8}\.so|.+\.[a-z0-9_]{8}\.tmp|gen\.[a-z0-9_]{8})$")   # names without a pid
+STALE_AGE_S = 3600.0
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:     # someone else's process
+        return True
+    return True
+
+
+def clean_stale_temporaries(directory: str | Path, prefixes: tuple | None = None) -> list[Path]:
+    """Remove the temporary files a killed build or write left in ``directory``.
+
+    A temporary of :func:`symflex.codegen.atomic_output` carries its writer's pid: it is stale when
+    that process no longer runs (a running writer's file is kept, so concurrent builds are safe).
+    Temporaries without a pid (older names, the generator's ``.gen.*`` directories) are stale after
+    :data:`STALE_AGE_S`.
+
+    Parameters
+    ----------
+    directory : path
+        A build directory (nothing happens if it does not exist).
+    prefixes : tuple of str, optional
+        Only temporaries whose names start with one of these and carry a pid (for directories that
+        hold other files too, such as a run's ``--out``).
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+    """
+    d = Path(directory)
+    removed = []
+    try:
+        entries = list(d.iterdir())
+    except OSError:
+        return removed
+    now = time.time()
+    for f in entries:
+        m = _TEMP.match(f.name)
+        if prefixes is not None and not (m and f.name.startswith(tuple(prefixes))):
+            continue
+        try:
+            stale = (not _alive(int(m.group(1))) if m else
+                     bool(_OLD_TEMP.match(f.name)) and now - f.lstat().st_mtime > STALE_AGE_S)
+            if not stale:
+                continue
+            if f.is_dir() and not f.is_symlink():
+                shutil.rmtree(f)
+            else:
+                f.unlink()
+        except (OSError, ValueError):
+            continue
+        log.info("removed the stale temporary %s", f)
+        removed.append(f)
+    return removed
+
+
 def reusable_manifest(directory: str | Path, digest: str) -> Manifest | None:
     """The manifest of a cached build in ``directory`` if it may be reused for ``digest``, else None
     (the reason logged): ``manifest.json`` must parse, carry ``digest``, and the library must verify."""
     d = Path(directory)
+    clean_stale_temporaries(d)
     mf = d / "manifest.json"
     if not mf.is_file():
         log.info("no cached build in %s: building", d)

@@ -16,12 +16,14 @@ import re
 import shutil
 import subprocess
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import jinja2
 
+from .embed import IDAS_TEMPLATES, embedding_context
 from .manifest import Manifest
 from .model import CasadiModel
 from .resources import templates_dir
@@ -29,8 +31,11 @@ from .resources import templates_dir
 log = logging.getLogger(__name__)
 
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
-# generated file -> template (None: written by CasADi)
-TEMPLATES = {"{name}_model.h": "model.h.j2", "{name}_model.c": "model.c.j2", "Makefile": "Makefile.j2"}
+# generated file -> template (None: written by CasADi); the IDAS driver (embed.IDAS_TEMPLATES) only for a
+# model with states
+TEMPLATES = {"{name}_model.h": "model.h.j2", "{name}_model.c": "model.c.j2", "Makefile": "Makefile.j2",
+             "{name}_idas.h": "idas.h.j2", "{name}_idas.c": "idas.c.j2", "CMakeLists.txt": "CMakeLists.txt.j2",
+             "{name}.pc": "pc.j2"}
 
 
 class BuildError(RuntimeError):
@@ -49,13 +54,63 @@ class CodeBundle:
         return self.directory / f"lib{self.name}.so"
 
 
+def _umask() -> int:
+    """The process's umask (read by setting and restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def file_mode() -> int:
+    """The mode a plain new file gets under the current umask (0o644 under 022): what ``open`` would
+    give; ``mkstemp`` alone gives 0o600."""
+    return 0o666 & ~_umask()
+
+
 def write_atomic(path: Path, data: str | bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same directory, renamed into place
+    (readers see the old or the new file, never a part); the file gets the umask's mode.
+
+    Parameters
+    ----------
+    path : Path
+        The target (its directory is created if needed).
+    data : str or bytes
+        The content (str is written as UTF-8).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
+    with atomic_output(path) as tmp:
+        with open(tmp, "wb") as fh:
             fh.write(data.encode() if isinstance(data, str) else data)
+
+
+@contextmanager
+def atomic_output(path: Path, suffix: str = ".tmp", mode: int | None = None):
+    """A private temporary name next to ``path`` for a writer that needs a file name (a plot, a
+    compiler); renamed onto ``path`` with the umask's mode when the block ends, removed on error.
+
+    Parameters
+    ----------
+    path : Path
+        The target.
+    suffix : str
+        The temporary name's suffix (some writers pick the format from it, e.g. ``.png``).
+    mode : int, optional
+        File mode (default :func:`file_mode`).
+
+    Yields
+    ------
+    str
+        The temporary file's path (it exists, empty).
+    """
+    path = Path(path)
+    # the writer's pid in the name: a later run removes what a killed writer left (cache.clean_stale_temporaries)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=suffix)
+    os.close(fd)
+    try:
+        yield tmp
+        os.chmod(tmp, file_mode() if mode is None else mode)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -126,7 +181,7 @@ def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeB
     directory.mkdir(parents=True, exist_ok=True)
     name = model.name
     cname = f"{name}.c"
-    with tempfile.TemporaryDirectory(dir=directory, prefix=".gen.") as tmp:
+    with tempfile.TemporaryDirectory(dir=directory, prefix=f".gen.{os.getpid()}.") as tmp:
         cg = ca.CodeGenerator(cname, {"with_header": True})
         for key in sorted(model.functions):
             cg.add(model.functions[key])
@@ -138,10 +193,12 @@ def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeB
     table = function_table(model)
     ctx = {"name": name, "NAME": name.upper(), "layout": model.layout.to_dict(), "functions": table,
            "cflags": " ".join(CFLAGS), "opt": resolve_opt(manifest.get("opt_level", "auto"), len(c_src)),
-           "sources": [cname, f"{name}_model.c"]}
+           "sources": [cname, f"{name}_model.c"], "embed": embedding_context(model)}
     env = _env()
     files = [cname, f"{name}.h"]
     for out, tpl in TEMPLATES.items():
+        if tpl in IDAS_TEMPLATES and not ctx["embed"]["idas"]:
+            continue
         fn = out.format(name=name)
         write_atomic(directory / fn, env.get_template(tpl).render(**ctx))
         files.append(fn)
@@ -165,15 +222,14 @@ def compile_bundle(bundle: CodeBundle, opt: str = "auto", cc: str | None = None)
         raise BuildError("no C compiler found (install gcc, or set CC)")
     d = bundle.directory
     srcs = [str(d / f"{bundle.name}.c"), str(d / f"{bundle.name}_model.c")]
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=f".lib{bundle.name}.", suffix=".so")
-    os.close(fd)
-    cmd = [cc, *CFLAGS, opt, "-fPIC", "-shared", "-I", str(d), *srcs, "-o", tmp, "-lm"]
-    log.info("compiling %s", " ".join(cmd))
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        os.unlink(tmp)
-        raise BuildError(f"C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
-    os.replace(tmp, bundle.library)
+    from .cache import clean_stale_temporaries
+    clean_stale_temporaries(d)
+    with atomic_output(bundle.library, suffix=".so", mode=0o777 & ~_umask()) as tmp:
+        cmd = [cc, *CFLAGS, opt, "-fPIC", "-shared", "-I", str(d), *srcs, "-o", tmp, "-lm"]
+        log.info("compiling %s", " ".join(cmd))
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise BuildError(f"C compilation failed ({' '.join(cmd)}):\n{proc.stderr[-4000:]}")
     return bundle.library
 
 

@@ -98,7 +98,7 @@ def run_scene(scene: Scene, out: Path | None = None, cache: Path | None = None, 
 def _run_scene(scene: Scene, stage, cache, progress, plot: bool) -> RunResult:
     say = progress or (lambda msg: None)
     tic = time.perf_counter()
-    prep = prepare(scene)
+    prep = prepare(scene, cache, say)
     for line in describe_bodies(prep):
         say(line)
     b = build(prep, cache, say)

@@ -114,6 +114,9 @@ def _output(name: str, o: Reader, motion: Motion, bodies, loops) -> Output:
     for i, p in enumerate(pts):
         if not isinstance(p, str):
             raise SceneError(f"{o.path}.points[{i}]: must be a point name, got {p!r}")
+    if pts and pts[0] == pts[1]:
+        raise SceneError(f"{o.path}.points[1]: must differ from points[0] ({kind} is measured between two "
+                         f"points), got {pts[1]!r} twice")
     mode = o.number("mode", min=1, integer=True) if need_m else None
     if kind.startswith("reaction") and motion.kind != "prescribed":
         raise o.error("kind", f"{kind} needs a prescribed frame motion (motion.type: prescribed)")
@@ -151,6 +154,12 @@ def parse_outputs(r: Reader, motion: Motion, bodies, loops=()) -> tuple:
     return tuple(out)
 
 
+T_END_RANGE = (1e-9, 1e9)   # s: below, the output grid is below round-off of t; above, of a year's runs
+RTOL_MIN = 1e-14            # about 50 machine epsilons: tighter, the integrators cannot take a step
+MIN_STEPS = 500             # SUNDIALS' own default step limit per output interval
+MAX_RK_STEPS = 1e9          # RK4 steps in all (the state history is kept per output only)
+
+
 def parse_simulation(r: Reader) -> Simulation:
     """``simulation``: end time, output samples, integrator and its tolerances.
 
@@ -163,13 +172,18 @@ def parse_simulation(r: Reader) -> Simulation:
     -------
     Simulation
     """
-    return Simulation(t_end=r.number("t_end", 1.0, min_exclusive=0),
-                      n_output=r.number("n_output", 201, min=2, max=1_000_000, integer=True),
+    t_end = r.number("t_end", 1.0, min=T_END_RANGE[0], max=T_END_RANGE[1])
+    n_output = r.number("n_output", 201, min=2, max=1_000_000, integer=True)
+    rk_steps = r.number("rk_steps", 10, min=1, max=100000, integer=True)
+    if (n_output - 1) * rk_steps > MAX_RK_STEPS:
+        raise r.error("rk_steps", f"(n_output - 1) x rk_steps must be at most {MAX_RK_STEPS:g} RK4 steps, got "
+                                  f"{n_output - 1} x {rk_steps}")
+    return Simulation(t_end=t_end, n_output=n_output,
                       integrator=r.string("integrator", "idas", choices=INTEGRATORS),
-                      rtol=r.number("rtol", 1e-8, min_exclusive=0, max=0.1),
-                      atol=r.number("atol", 1e-10, min_exclusive=0),
-                      rk_steps=r.number("rk_steps", 10, min=1, max=100000, integer=True),
-                      max_num_steps=r.number("max_num_steps", 100000, min=1, integer=True))
+                      rtol=r.number("rtol", 1e-8, min=RTOL_MIN, max=0.1),
+                      atol=r.number("atol", 1e-10, min_exclusive=0, max=1.0),
+                      rk_steps=rk_steps,
+                      max_num_steps=r.number("max_num_steps", 100000, min=MIN_STEPS, max=1e9, integer=True))
 
 
 def parse_analysis(r: Reader, params: dict) -> Analysis:
@@ -212,14 +226,11 @@ def parse_effects_keys(r: Reader, bodies) -> EffectsSpec:
     r : Reader
         The whole scene (the keys are top-level).
     bodies : sequence of BodySpec
-        ``auto`` needs a one-body scene.
+        Unused (kept for the callers): ``auto`` on jointed bodies takes each body's frame motion from a
+        rigid pre-run (symflex.effects_motion).
 
     Returns
     -------
     EffectsSpec
     """
-    spec = parse_effects(r.raw("effects", "all"), r.number("effects_tolerance", None, min_exclusive=0, max=1))
-    if spec.mode == "auto" and bodies[0].joint is not None:
-        raise SceneError("effects: auto needs a one-body scene (its estimates use the frame motion); jointed "
-                         "scenes take all or a list, applied to every body, got auto")
-    return spec
+    return parse_effects(r.raw("effects", "all"), r.number("effects_tolerance", None, min_exclusive=0, max=1))

@@ -190,14 +190,55 @@ class Reader:
 
 _NUMERIC = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
 
+LIMIT = 1e15
+"""Largest magnitude of any number in a scene (SI values: a stiffness, a modulus, a time). Beyond it
+the model's products (E I / L^3, k / m, omega^2 t^2) overflow or lose every digit; 2^63 and 1e308 are
+typing errors, not bodies."""
+TINY = 1e-30
+"""Smallest magnitude of a nonzero scene number (1e-320 is subnormal; its cube is 0)."""
+
 
 def check_number(v: Any, path: str, *, min=None, min_exclusive=None, max=None, integer=False) -> float:
+    """A finite number within :data:`LIMIT` and the given bounds, as float (int if ``integer``).
+
+    Parameters
+    ----------
+    v : object
+        The value (a numeric string such as ``7.0e10`` counts as a number).
+    path : str
+        Its key path, for messages.
+    min, min_exclusive, max : float, optional
+        Bounds.
+    integer : bool
+        A whole number is required (returned as int).
+
+    Returns
+    -------
+    float or int
+
+    Raises
+    ------
+    SceneError
+        Naming ``path``, the value and what is expected.
+    """
     if isinstance(v, str) and _NUMERIC.match(v.strip()):
-        v = float(v)  # YAML 1.1 reads 7.0e10 (no sign in the exponent) as a string
+        try:
+            v = float(v)  # YAML 1.1 reads 7.0e10 (no sign in the exponent) as a string
+        except OverflowError:
+            v = math.inf
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise SceneError(f"{path}: must be a {'whole ' if integer else ''}number, got {_show(v)}")
+    if isinstance(v, int) and abs(v) > LIMIT:
+        raise SceneError(f"{path}: must be at most {LIMIT:g} in magnitude (scene numbers are SI values), got "
+                         f"{_show(v)}")
     if not math.isfinite(v):
         raise SceneError(f"{path}: must be finite, got {v}")
+    if abs(v) > LIMIT:
+        raise SceneError(f"{path}: must be at most {LIMIT:g} in magnitude (scene numbers are SI values), got {v:g}")
+    if v != 0 and abs(v) < TINY:
+        raise SceneError(f"{path}: must be 0 or at least {TINY:g} in magnitude (smaller values vanish in the "
+                         f"model's products, e.g. rho A L^3), got {v:g}")
+    v = 0.0 if v == 0 else v   # -0.0 is 0 (a divisor or a sign test must not see the difference)
     if integer and int(v) != v:
         raise SceneError(f"{path}: must be a whole number, got {v}")
     if min_exclusive is not None and not v > min_exclusive:

@@ -95,7 +95,7 @@ def test_c_rk_loop_is_the_casadi_loop_over_the_same_step(beam, monkeypatch):
     with_c = simulate_scene(prep, b, opt)
     assert load_model(b).cached("rk4_integrate", lambda: None) is not None
     fresh = sim.LoadedModel(b.library, b.manifest["name"], load_model(b).layout)
-    monkeypatch.setattr(sim, "_c_driver", lambda library, symbol: None)
+    monkeypatch.setattr(sim, "_c_driver", lambda library, symbol, held=False: None)
     from symflex.pipeline import parameter_vector
     from symflex.run import initial_x
     x0 = initial_x(prep.scene, fresh.layout)

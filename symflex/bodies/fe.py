@@ -30,7 +30,7 @@ import numpy as np
 import scipy.io as sio
 import scipy.sparse as sp
 
-from ..validate import Reader, SceneError, check_number, check_point_names
+from ..validate import Reader, SceneError, _show, check_number, check_point_names
 from .base import MaterialPoint, ModalBody
 from .modal import elastic_modes
 
@@ -320,14 +320,22 @@ def load_fe(*paths, dof_layout=None):
 def _scene_file(s: Reader, key: str, directory: Path) -> Path:
     """The file ``key`` names: relative, without '..', existing, and (links resolved) under ``directory``."""
     rel = s.string(key)
+    shown = repr(rel) if len(rel) <= 300 else _show(rel)
+    if not rel or "\0" in rel or len(rel) > 1024:
+        raise s.error(key, f"must be a file name (1 to 1024 characters, no NUL), got {shown}")
     p = Path(rel)
     if p.is_absolute() or ".." in p.parts:
-        raise s.error(key, f"must be a path relative to the scene's directory without '..', got {rel!r}")
+        raise s.error(key, f"must be a path relative to the scene's directory without '..', got {shown}")
     full = directory / p
-    if not full.is_file():
-        raise s.error(key, f"file not found: {rel!r} (relative to {directory})")
-    if not full.resolve().is_relative_to(directory.resolve()):
-        raise s.error(key, f"must lie under the scene's directory (a symbolic link leads outside), got {rel!r}")
+    try:
+        found = full.is_file()
+        inside = found and full.resolve().is_relative_to(directory.resolve())
+    except (OSError, ValueError) as e:      # a name too long for the file system, a loop of links
+        raise s.error(key, f"cannot open {shown} ({getattr(e, 'strerror', None) or e})") from None
+    if not found:
+        raise s.error(key, f"file not found: {shown} (relative to {directory})")
+    if not inside:
+        raise s.error(key, f"must lie under the scene's directory (a symbolic link leads outside), got {shown}")
     return full
 
 

@@ -8,21 +8,27 @@ normalised to the body's total mass.
 
 Zero-frequency criterion
 ------------------------
-With ``lam_ref = max_i K_ii / M_ii`` over the free DOFs that carry mass (the
-Rayleigh quotient of a unit DOF vector, so it lies inside the spectrum and is
-of the order of its top, whether or not all eigenvalues are computed), let
-``v_i = max(|omega_i^2| / lam_ref, eps)``. Only modes with
+The zero-frequency modes (rigid-body motions and mechanisms) are found as a
+subspace of the stiffness alone, never by the size of an eigenvalue of
+``K phi = omega^2 M phi``: a body's own masses do not enter. With
+``D = diag(K_f)`` over the free DOFs, the Jacobi-scaled stiffness
+``S = D^(-1/2) K_f D^(-1/2)`` has a unit diagonal, so its spectrum lies in
+``[0, n]`` whatever the spread of the spring or element stiffnesses. Let
+``v_i = max(|mu_i|, eps)`` for its eigenvalues ``mu_i``. Only modes with
 ``v_i <= rigid_tol`` can be zero modes (*candidates*). The zero modes are the
 candidates below the widest relative gap ``v_j / v_(j-1)`` of the sorted
 sequence ``eps, candidates..., first non-candidate``; if that widest gap is
 smaller than 100 the candidates form one noise cluster and are all zero modes.
-Computed rigid modes sit at ``|omega^2| / lam_ref ~ 1e-16`` and elastic ones
-well above, so this keeps the first bending modes of finely meshed slender
-beams (``omega_1^2 / lam_ref`` of 1e-10 or less, where a bare threshold
-``rigid_tol * lam_ref`` would drop them), and still drops rigid modes computed
-with relative noise up to ``rigid_tol`` as long as the widest gap separates
-them from the elastic spectrum. Elastic modes with ``omega^2 / lam_ref`` below
-about 1e-13 cannot be told from rounding noise in double precision.
+DOFs without stiffness (``K_ii = 0``) are zero directions outright. The
+elastic modes are then the eigenpairs of ``K`` and ``M`` on the M-orthogonal
+complement of that zero subspace, where every eigenvalue is elastic: a light
+node between a soft and a stiff spring (``omega_1^2 / max K_ii/M_ii`` of
+1e-17) keeps its lowest mode, and the first bending modes of finely meshed
+slender beams (scaled eigenvalues of 1e-10 or less) are kept by the gap.
+Elastic modes with scaled eigenvalues below about 1e-13 cannot be told from
+rounding noise in double precision. The sparse shift-invert path (more than
+``DENSE_LIMIT`` free DOFs and ``n_modes`` given) still classifies by
+``omega^2 / max_i K_ii / M_ii`` with the same gap rule.
 """
 
 from __future__ import annotations
@@ -171,6 +177,44 @@ def _check_arguments(M, K, fixed_dofs, n_modes, rigid_tol, total_mass, sym_tol):
     return M, K, fixed, total_mass
 
 
+def _zero_space(Kf, rigid_tol):
+    """A basis (columns) of the zero-frequency subspace of the free stiffness ``Kf`` (dense), by the
+    Jacobi-scaled criterion of the module docstring; raises if ``Kf`` is not positive semi-definite."""
+    d = Kf.diagonal().copy()
+    n = d.size
+    stiff = d > 0.0
+    s = np.zeros(n)
+    s[stiff] = 1.0 / np.sqrt(d[stiff])
+    S = (Kf * s[:, None] * s[None, :])[np.ix_(stiff, stiff)]
+    mu, W = la.eigh(0.5 * (S + S.T))
+    zero = _zero_mask(mu, 1.0, rigid_tol)
+    if np.any(mu[~zero] < 0.0):
+        raise ValueError(f"K: not positive semi-definite on the free DOFs (Jacobi-scaled eigenvalue "
+                         f"{mu[~zero].min():.6g})")
+    Z = np.zeros((n, int(np.count_nonzero(zero)) + int(np.count_nonzero(~stiff))))
+    Z[np.flatnonzero(stiff), :np.count_nonzero(zero)] = W[:, zero] * s[stiff, None]
+    Z[np.flatnonzero(~stiff), np.count_nonzero(zero) + np.arange(np.count_nonzero(~stiff))] = 1.0
+    return Z / np.maximum(np.linalg.norm(Z, axis=0), _FLOOR)
+
+
+def _dense_elastic(Mf, Kf, rigid_tol):
+    """All elastic eigenpairs of dense ``Mf``, ``Kf``: solved on the M-orthogonal complement of the zero
+    subspace (:func:`_zero_space`), so none is classified by its size."""
+    Z = _zero_space(Kf, rigid_tol)
+    if Z.shape[1] == 0:
+        return _dense_solve(Mf, Kf)
+    MZ = Mf @ Z
+    sv = la.svdvals(MZ)
+    if sv.size and sv.min() <= 1e-12 * max(sv.max(), float(np.abs(Mf).max()) * 1e-300):
+        raise ValueError("M, K: some DOF combinations carry neither mass nor stiffness; clamp or remove them")
+    Q = la.null_space(MZ.T)
+    if Q.shape[1] == 0:
+        return np.zeros(0), np.zeros((Mf.shape[0], 0))
+    Kr, Mr = Q.T @ Kf @ Q, Q.T @ Mf @ Q
+    lam, Y = _dense_solve(0.5 * (Mr + Mr.T), 0.5 * (Kr + Kr.T))
+    return lam, Q @ Y
+
+
 def _lowest_elastic(Mf, Kf, n_modes, rigid_tol):
     """The lowest ``n_modes`` (None: all) elastic eigenpairs of the free DOFs, ascending; zero modes removed."""
     dm, dkf = Mf.diagonal(), Kf.diagonal()
@@ -180,16 +224,21 @@ def _lowest_elastic(Mf, Kf, n_modes, rigid_tol):
         raise ValueError("no elastic modes: K vanishes on every free DOF that carries mass")
     if n_modes is not None and Mf.shape[0] > DENSE_LIMIT:
         lam, X = _sparse_solve(Mf, Kf, int(n_modes), lam_ref, rigid_tol)
+        zero = _zero_mask(lam, lam_ref, rigid_tol)
+        if np.any(lam[~zero] < 0.0):
+            raise ValueError(f"K: not positive semi-definite on the free DOFs (eigenvalue omega^2 = "
+                             f"{lam[~zero].min():.6g})")
+        n_zero = zero.size
+        lam, X = lam[~zero], X[:, ~zero]
     else:
         dense = (lambda A: A.toarray()) if sp.issparse(Mf) else (lambda A: A)
-        lam, X = _dense_solve(dense(Mf), dense(Kf))
-    zero = _zero_mask(lam, lam_ref, rigid_tol)
-    if np.any(lam[~zero] < 0.0):
-        raise ValueError(f"K: not positive semi-definite on the free DOFs (eigenvalue omega^2 = {lam[~zero].min():.6g})")
-    lam, X = lam[~zero], X[:, ~zero]
+        lam, X = _dense_elastic(dense(Mf), dense(Kf), rigid_tol)
+        n_zero = Mf.shape[0]
+        if np.any(lam < 0.0):
+            raise ValueError(f"K: not positive semi-definite on the free DOFs (eigenvalue omega^2 = {lam.min():.6g})")
     if lam.size == 0:
         raise ValueError(
-            f"no elastic modes: all {zero.size} computed modes have zero frequency (rigid-body motions or mechanisms)")
+            f"no elastic modes: all {n_zero} computed modes have zero frequency (rigid-body motions or mechanisms)")
     order = np.argsort(lam)
     if n_modes is not None:
         if n_modes > lam.size:
@@ -222,8 +271,8 @@ def elastic_modes(M, K, *, n_modes=None, fixed_dofs=(), rigid_tol=1e-8, total_ma
     fixed_dofs : sequence of int
         Clamped DOFs; they are removed before solving and are zero in the modes.
     rigid_tol : float
-        Largest relative eigenvalue ``omega^2 / lam_ref`` a zero-frequency mode
-        may have; see the module docstring for the full criterion.
+        Largest Jacobi-scaled stiffness eigenvalue a zero-frequency mode may
+        have; see the module docstring for the full criterion.
     total_mass : float, optional
         Modal mass each mode is scaled to (``phi^T M phi = total_mass``); the
         body's total mass for the floating-frame invariants. Default 1.
