@@ -8,6 +8,7 @@
     symflex sweep SCENE --set NAME=v1,v2 ...     run over a grid of scene parameters on one build
     symflex equations SCENE [--frame F|all] [--out DIR]   LaTeX of the simplified equations
     symflex modes SCENE [--out DIR]              natural frequencies about a steady motion, Campbell sweep
+    symflex animate SCENE [--out DIR]            a video (MP4, else GIF) of the bodies in motion, deformation magnified
     symflex linearize SCENE [--out DIR] [--time T [--from-run]]   A, B, C, D to .npz and .mat
     symflex bench SCENE --out DIR [--quick]      work-precision report, model axis, recommendation
     symflex prune SCENE [--tol 1e-3] [--out DIR] drop the terms that stay small along the motion, re-run, compare
@@ -144,6 +145,26 @@ def cmd_modes(args) -> int:
     return 0
 
 
+def cmd_animate(args) -> int:
+    from .animate import parse_size, run_animate
+    from .scene import load_scene
+    size = parse_size(args.size)
+    scene = load_scene(args.scene)
+    out = Path(args.out) if args.out else Path("out") / scene.name
+    r = run_animate(scene, out, magnify=args.magnify, frames=args.frames, fps=args.fps, size=size, fmt=args.format,
+                    cache=args.cache, progress=_progress(args.quiet))
+    ratio, body, d, L = r["deflection"]
+    how = "default: " if r["default_magnify"] else ""
+    if body is None:
+        print(f"magnification {r['magnify']:g} ({how}no flexible body deflects)")
+    else:
+        print(f"magnification {r['magnify']:g} ({how}largest deflection {d:.3g} m on body {body} of size {L:.3g} m, "
+              f"{ratio:.3g} of its size, shown as {ratio * r['magnify']:.3g})")
+    print(f"{r['format']}: {r['frames']} frames, {r['size'][0]}x{r['size'][1]}")
+    print(r["file"])
+    return 0
+
+
 def cmd_linearize(args) -> int:
     from .linear_model import run_linearize, summary_lines
     from .scene import load_scene
@@ -240,6 +261,25 @@ def build_parser() -> argparse.ArgumentParser:
     mo.add_argument("--cache", help="build cache directory")
     mo.add_argument("-q", "--quiet", action="store_true")
     mo.set_defaults(func=cmd_modes)
+    an = sub.add_parser("animate", help="a video of the bodies in motion (MP4 with ffmpeg, else GIF)",
+                        description="Simulate the scene and draw its bodies from their material points, frame "
+                                    "poses from the kinematics and deformation from the mode shapes magnified by "
+                                    "--magnify, into DIR/animation.mp4 (an ffmpeg on PATH or imageio-ffmpeg) or "
+                                    "DIR/animation.gif (Pillow). docs/animate.md.")
+    an.add_argument("scene")
+    an.add_argument("--out", help="output directory (default: out/<scene name>)")
+    an.add_argument("--magnify", type=float, default=None, metavar="M",
+                    help="deformation magnification (default: the largest deflection shows as 10%% of its "
+                         "body's size, at least 1; printed)")
+    an.add_argument("--frames", type=int, default=100, help="frames, evenly spaced rows of the output grid "
+                                                             "(default 100, at most simulation.n_output)")
+    an.add_argument("--fps", type=float, default=20.0, help="frames per second (default 20)")
+    an.add_argument("--size", default="640x480", metavar="WxH", help="pixels, even numbers (default 640x480)")
+    an.add_argument("--format", default="auto", choices=("auto", "mp4", "gif"),
+                    help="auto: mp4 if an ffmpeg is found, else gif")
+    an.add_argument("--cache", help="build cache directory (default: $SYMFLEX_CACHE or ~/.cache/symflex)")
+    an.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+    an.set_defaults(func=cmd_animate)
     li = sub.add_parser("linearize", help="A, B, C, D about the steady motion (or a time of the run) to .npz and .mat",
                         description="Linearize the scene about an operating point: the steady motion of `analysis` "
                                     "(modal coordinates where the accelerations vanish, rates zero, inputs at their "
