@@ -4,7 +4,7 @@
 
     symflex run [SCENE] [--out DIR]             derive, generate, build (or reuse), simulate
     symflex generate SCENE --out DIR             write the C project (--compile: build it; --values: p and x0 in C)
-    symflex fmu SCENE [--out DIR]                export an FMI 2.0 Co-Simulation FMU
+    symflex fmu SCENE [--out DIR]                export an FMI 2.0 Model Exchange and Co-Simulation FMU
     symflex sweep SCENE --set NAME=v1,v2 ...     run over a grid of scene parameters on one build
     symflex equations SCENE [--frame F|all] [--out DIR]   LaTeX of the simplified equations
     symflex modes SCENE [--out DIR]              natural frequencies about a steady motion, Campbell sweep
@@ -229,7 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write <name>_values.h: the scene's parameter vector and initial state as C arrays")
     g.add_argument("-q", "--quiet", action="store_true")
     g.set_defaults(func=cmd_generate)
-    f = sub.add_parser("fmu", help="export the scene as an FMI 2.0 Co-Simulation FMU")
+    f = sub.add_parser("fmu", help="export the scene as an FMI 2.0 Model Exchange and Co-Simulation FMU")
     f.add_argument("scene")
     f.add_argument("--out", help="output directory (default: out/<scene name>)")
     f.add_argument("--cache", help="build cache directory (default: $SYMFLEX_CACHE or ~/.cache/symflex)")

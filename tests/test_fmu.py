@@ -1,7 +1,9 @@
 """`symflex fmu`: the FMU validates, and FMPy (an independent FMI importer) simulating it reproduces
-symflex's own RK4 run; its parameters change the model like the scene's parameters do."""
+symflex's own RK4 run; its parameters change the model like the scene's parameters do. Model Exchange,
+inputs, directional derivatives and FMU states: tests/test_fmu_me.py."""
 
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -84,3 +86,39 @@ simulation: {t_end: 1.0}
 """
     with pytest.raises(BuildError, match="no states"):
         export_fmu(parse_scene(rigid, ROOT / "examples"), tmp_path)
+
+
+def test_fmu_variable_names_must_be_unique():
+    """An output named like an input (or like rk_max_step) would make two FMU variables of one name:
+    refused before anything is compiled, naming the variable."""
+    from symflex.codegen import BuildError
+    from symflex.fmu import model_description
+    from symflex.model import FrozenEntry, Layout
+    text = """name: clash
+planar: true
+inputs:
+  tau: {unit: N m}
+bodies:
+  - name: hub
+    rigid: {mass: 1.0, inertia: [0, 0, 0.25]}
+    joint: {type: revolute, parent: ground, axis: [0, 0, 1], drive: force, value: tau}
+outputs:
+  tau: {kind: joint_rate, body: hub}
+"""
+    sc = parse_scene(text, ROOT / "examples")
+    lay = Layout("multibody", ("hub.q", "hub.u"), ("d_hub.u",), ("hub.J0_zz",), ("tau",), 1, 1, 0, 0, None, ("tau",),
+                 (FrozenEntry({"name": "tau", "unit": "N m", "min": None, "max": None, "description": ""}),))
+    with pytest.raises(BuildError, match="two FMU variables are named 'tau'"):
+        model_description("clash", sc, lay, [0.25], [0.0, 0.0], 0.01, "{0}", [0.0])
+    sc = parse_scene(text.replace("  tau: {kind", "  rate: {kind"), ROOT / "examples")
+    xml = model_description("clash", sc, replace(lay, y=("rate",)), [0.25], [0.0, 0.0], 0.01, "{0}", [0.0])
+    assert 'name="tau"' in xml and 'causality="input"' in xml and 'unit="N.m"' in xml
+
+
+def test_scene_units_in_fmi_form():
+    from symflex.fmu import BASE_UNITS, fmi_unit
+    assert [fmi_unit(u) for u in ("N m", "N*m", "kg m^2/s", "rad/s", "", "V")] == \
+        ["N.m", "N.m", "kg.m2/s", "rad/s", None, "V"]
+    # a torque and an energy have the same base units, a rate one second less than its coordinate
+    assert BASE_UNITS["N.m"] == BASE_UNITS["J"] == {"kg": 1, "m": 2, "s": -2}
+    assert BASE_UNITS["rad/s2"] == {"rad": 1, "s": -2}
