@@ -7,9 +7,13 @@ The case: N aluminium links (L = 0.5 m, E = 7e10 Pa, rho = 2700 kg/m^3, A = 1e-4
 revolute joints (link 1 at the origin, link i+1 at link i's tip), every joint angle 0.1 rad relative to
 its parent, at rest, falling under g = (0, -9.81, 0) for 1 s. Measured: the last tip (x, y), 201 points.
 
-* symflex: bench_chain_build.chain_text(n, "auto") (3 clamped-free modes per link), built once; time =
-  the integrator call (stats["wall_time_s"]), and the whole simulate_scene call. RK4 at the first stable
-  --rk-steps (steps per output), IDAS at rtol 1e-6. Reference: RK4 at 100 steps per output.
+* symflex: bench_chain_build.chain_text(n, "auto") with --modes clamped-free modes per link (2 and 3) and
+  --pinned-modes pinned-free modes per link (1 and 2: the same links, their deformation expanded in the
+  link's own modes on its pin, which with the joint rotation are the exact modes of a pinned link), each
+  built once; time = the integrator call (stats["wall_time_s"]), and the whole simulate_scene call. RK4 at
+  the first stable --rk-steps (steps per output), IDAS at rtol 1e-6 (3 modes). Reference: --ref-modes (4)
+  modes per link, RK4 at 100 steps per output, so a row's error holds its time-step error and its
+  mode-truncation error; the reference's own error is estimated from halved steps and one mode fewer.
 * Exudyn: an ObjectANCFCable2D cable per link (--elements per link), RevoluteJoint2D pins on
   MarkerNodePosition (ground - link 1, tip - root: the root slope is free, i.e. the joint's rotation),
   gravity as LoadMassProportional; generalized-alpha, --steps fixed steps, Newton absolute tolerance 1e-6
@@ -66,9 +70,10 @@ def tip_errors(tip, ref):
 
 
 # ----------------------------------------------------------------------------- symflex
-def scene_text(n: int, jacobian: str = "auto") -> str:
+def scene_text(n: int, jacobian: str = "auto", modes: int = 3, ends: str = "clamped-free") -> str:
     from bench_chain_build import chain_text
     text = re.sub(r"t_end: [^,]+, n_output: \d+", f"t_end: {T_END}, n_output: {N_OUT}", chain_text(n, "auto"))
+    text = text.replace("modes: 3", f"modes: {modes}").replace("clamped-free", ends)
     tips = "".join(f"  tip_{c}: {{kind: position, body: l{n}, point: tip, component: {c}}}\n" for c in "xy")
     text = text.replace("outputs:\n", "outputs:\n" + tips)
     return text if jacobian == "auto" else text.replace("{assembly: auto}", f"{{assembly: auto, jacobian: {jacobian}}}")
@@ -115,34 +120,45 @@ def symflex_limited(prep, b, opt, repeats, limit):
     return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs), runs[-1][2]
 
 
-def symflex_side(n, args, cache):
-    """Rows (tool, configuration, ti, tc, tip) with the reference first, and the reference's own error."""
+def symflex_build(n, modes, args, cache, ends="clamped-free"):
     from symflex.pipeline import build, prepare
     from symflex.scene import parse_scene
-    from symflex.simulate import Options, SimulationError
     tic = time.perf_counter()
-    prep = prepare(parse_scene(scene_text(n, args.jacobian), "."))
+    prep = prepare(parse_scene(scene_text(n, args.jacobian, modes, ends), "."))
     b = build(prep, cache)
-    say(f"  symflex N={n}: built in {time.perf_counter() - tic:.1f} s ({b.manifest.jacobians} Jacobians, "
-        f"{b.manifest.c_bytes / 1e6:.1f} MB of C at {b.manifest.opt_level_used})")
+    say(f"  symflex N={n}, {modes} {ends} modes/link: built in {time.perf_counter() - tic:.1f} s ({b.manifest.jacobians} "
+        f"Jacobians, {b.manifest.c_bytes / 1e6:.1f} MB of C at {b.manifest.opt_level_used})")
+    return prep, b
+
+
+def symflex_side(n, args, cache):
+    """Rows (tool, configuration, ti, tc, tip) with the reference first, and the reference's own error."""
+    from symflex.simulate import Options, SimulationError
+    prep, b = symflex_build(n, args.ref_modes, args, cache)
     ref = symflex_run(prep, b, Options("rk", rk_steps=100), args.repeats)
     half = symflex_run(prep, b, Options("rk", rk_steps=50), 1)[2]
-    rows = [("symflex", "reference: rk4, 100 steps/output", *ref)]
-    for k in args.rk_steps:
-        try:
-            run = symflex_run(prep, b, Options("rk", rk_steps=k), args.repeats)
-        except SimulationError:
-            say(f"  symflex rk4 {k} steps/output: unstable")
-            continue
-        if tip_errors(run[2], ref[2])[1] < 1e-2:     # a bounded but wrong run would count as unstable too
-            rows.append(("symflex", f"rk4, {k} steps/output (smallest stable)", *run))
-            break
-        say(f"  symflex rk4 {k} steps/output: bounded but wrong (treated as unstable)")
-    if not args.no_idas:
-        say(f"  symflex N={n}: idas rtol 1e-6 (limit {args.idas_limit:g} s per run)")
-        run = symflex_limited(prep, b, Options("idas", 1e-6, 1e-8), args.repeats, args.idas_limit)
-        rows.append(row("symflex", "idas, rtol 1e-6, atol 1e-8", run))
-    return rows, tip_errors(half, ref[2])[0] / 15.0
+    fewer = symflex_run(*symflex_build(n, args.ref_modes - 1, args, cache), Options("rk", rk_steps=100), 1)[2]
+    rows = [("symflex", f"reference: {args.ref_modes} clamped modes/link, rk4, 100 steps/output", *ref)]
+    for ends, modes in [("clamped-free", m) for m in args.modes] + [("pinned-free", m) for m in args.pinned_modes]:
+        prep, b = symflex_build(n, modes, args, cache, ends)
+        short = ends.split("-")[0]
+        for k in args.rk_steps:
+            try:
+                run = symflex_run(prep, b, Options("rk", rk_steps=k), args.repeats)
+            except SimulationError:
+                say(f"  symflex {modes} {short} modes, rk4 {k} steps/output: unstable")
+                continue
+            if tip_errors(run[2], ref[2])[1] < 1e-2:     # a bounded but wrong run would count as unstable too
+                rows.append(("symflex", f"{modes} {short} modes/link, rk4, {k} steps/output", *run))
+                break
+            say(f"  symflex {modes} {short} modes, rk4 {k} steps/output: bounded but wrong (treated as unstable)")
+        if not args.no_idas and modes == 3 and ends == "clamped-free":
+            say(f"  symflex N={n}: idas rtol 1e-6 (limit {args.idas_limit:g} s per run)")
+            run = symflex_limited(prep, b, Options("idas", 1e-6, 1e-8), args.repeats, args.idas_limit)
+            rows.append(row("symflex", f"{modes} modes/link, idas, rtol 1e-6, atol 1e-8", run))
+    # the reference's own error: its time-step error (RK4: (half - ref) / 15) plus at most its truncation
+    # error, bounded by the change from one mode fewer (the modal series converges monotonically here)
+    return rows, tip_errors(half, ref[2])[0] / 15.0 + tip_errors(fewer, ref[2])[0]
 
 
 # ----------------------------------------------------------------------------- Exudyn
@@ -227,8 +243,8 @@ def exudyn_side(exu, n, args):
 # ----------------------------------------------------------------------------- report
 def table(n, sym, exu_rows, notes):
     base = exu_rows[1][2] if exu_rows else math.nan
-    print(f"\nN = {n} links ({3 * n} modes in symflex), tip of l{n} at t = 1 s; times: medians")
-    print(f"{'tool':8s} {'configuration':44s} {'integr. [s]':>11s} {'call [s]':>9s} {'err t=1 [m]':>11s} "
+    print(f"\nN = {n} links, tip of l{n} at t = 1 s; times: medians")
+    print(f"{'tool':8s} {'configuration':50s} {'integr. [s]':>11s} {'call [s]':>9s} {'err t=1 [m]':>11s} "
           f"{'max err [m]':>11s} {'Exudyn/this':>11s}")
     out = []
     for rows in (sym, exu_rows):
@@ -236,7 +252,7 @@ def table(n, sym, exu_rows, notes):
             e1, emax = tip_errors(tip, rows[0][4])
             out.append((tool, cfg, ti, e1))
             ratio = f"{base / ti:10.1f}x" if math.isfinite(base) and ti > 0 else f"{'-':>11s}"
-            print(f"{tool:8s} {cfg:44s} {ti:11.4f} {tc:9.4f} {e1:11.2e} {emax:11.2e} {ratio}")
+            print(f"{tool:8s} {cfg:50s} {ti:11.4f} {tc:9.4f} {e1:11.2e} {emax:11.2e} {ratio}")
     print("\n".join(notes))
     return out
 
@@ -278,7 +294,8 @@ def plot(path, results):
 def compare(n, args, exu, cache):
     """Both tools at N links: print the table (and at N = 14 the target); (n, symflex ref tip, Exudyn ref tip)."""
     sym, sym_ref_err = symflex_side(n, args, cache)
-    notes = [f"symflex reference's own error (|RK4(100) - RK4(50)|/15): {sym_ref_err:.1e} m"]
+    notes = [f"symflex reference's own error (|RK4(100) - RK4(50)|/15 + |{args.ref_modes} - {args.ref_modes - 1} "
+             f"modes|): {sym_ref_err:.1e} m"]
     exu_rows = []
     if exu is not None:
         exu_rows, exu_ref_err = exudyn_side(exu, n, args)
@@ -286,7 +303,7 @@ def compare(n, args, exu, cache):
         notes += [f"Exudyn reference's own error (half steps /3, half elements): {exu_ref_err:.1e} m",
                   f"references: symflex - Exudyn tip at t = 1 s {d1:.2e} m, max over the grid {dmax:.2e} m (the issue: "
                   f"~1.8e-5 m at N = 14, ~1.1e-4 m at N = 4: symflex keeps the section's rotary inertia, Cable2D "
-                  f"does not; symflex's links are 3 modes each, axially rigid)",
+                  f"does not; symflex's links are axially rigid, Cable2D's extensible: EA = {E * AREA:g} N)",
                   f"Exudyn {exu.__version__}, {'exudynCPPfast' if 'exudyn.exudynCPPfast' in sys.modules else 'exudynCPP'}, "
                   f"{'dense' if args.dense else 'EigenSparse'}, rho_inf {args.spectral_radius:g}; "
                   f"ratio base: Exudyn {exu_rows[1][1]}"]
@@ -300,7 +317,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, nargs="+", default=[4, 14], help="numbers of links")
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--rk-steps", type=int, nargs="+", default=[20, 25, 30, 40, 50],
+    ap.add_argument("--modes", type=int, nargs="+", default=[2, 3], help="symflex modes per link")
+    ap.add_argument("--pinned-modes", type=int, nargs="*", default=[1, 2],
+                    help="symflex pinned-free modes per link (the link's own modes on its pin)")
+    ap.add_argument("--ref-modes", type=int, default=4, help="symflex reference's clamped modes per link")
+    ap.add_argument("--rk-steps", type=int, nargs="+", default=[4, 6, 8, 10, 11, 12, 14, 16, 20, 25, 30, 40, 50],
                     help="RK4 steps per output tried in order; the first stable one is timed")
     ap.add_argument("--jacobian", default="auto", choices=("auto", "symbolic", "finite_difference"),
                     help="symflex build.jacobian (auto: the scene's; symbolic ones make big C, compiled at -O0)")
