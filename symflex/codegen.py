@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
-import jinja2
 
 from .embed import IDAS_TEMPLATES, embedding_context
 from .manifest import Manifest
@@ -134,6 +133,7 @@ def mark_unused_parameters(src: str) -> str:
 
 
 def _env() -> jinja2.Environment:
+    import jinja2     # (here: a run that reuses a build renders no template)
     return jinja2.Environment(loader=jinja2.FunctionLoader(_template_source), undefined=jinja2.StrictUndefined,
                               keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True)
 

@@ -302,7 +302,7 @@ def _package(b, name: str, xml: str, csrc: str, out: Path, say) -> Path:
         raise BuildError("no C compiler found (install gcc, or set CC)")
     plat = _platform()
     out.mkdir(parents=True, exist_ok=True)
-    sources = [f for f in b.manifest.files if f.endswith((".c", ".h"))]
+    sources = [f for f in b.manifest.files if f.endswith((".c", ".h")) and "_idas." not in f]   # (the IDAS driver needs SUNDIALS)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for f in sources:

@@ -234,30 +234,24 @@ def _integrate(model, x0, p, t_grid, options, U):
 
 
 def _idas_held(model, x0, p, t_grid, options, U) -> SimulationResult:
-    """IDAS with inputs held per interval: one call per interval, each from consistent (z, xdot) (IDAS keeps
-    its algebraic variables across a jump of u, which then fails its error test). One integrator over
-    [0, dt] serves every interval of that length, its time shifted through an extra parameter."""
+    """IDAS with inputs held per interval: one integrator per interval, each started from consistent
+    (z, xdot) computed by the model (IDAS keeps its algebraic variables across a jump of u, and then fails
+    its error test; its own consistent-initialization search can fail on the jump as well)."""
     f = model.function("dae")
-
-    def make(dt):
-        t, to = ca.MX.sym("t"), ca.MX.sym("t_offset")
-        x, z = ca.MX.sym("x", f.numel_in(1)), ca.MX.sym("z", f.numel_in(2))
-        pp, u = ca.MX.sym("p", f.numel_in(3)), ca.MX.sym("u", f.numel_in(4))
-        g = ca.Function("dae_shifted", [t, x, z, ca.vertcat(pp, to), u], f.call([t + to, x, z, pp, u]),
-                        ["t", "x", "z", "p", "u"], ["ode", "alg", "quad", "zero"])
-        opts = {"max_num_steps": options.max_num_steps, "reltol": options.rtol, "suppress_algebraic": True,
-                "calc_ic": True, "abstolv": [options.atol] * f.numel_in(1) + [max(options.atol, Z_ATOL)] * f.numel_in(2)}
-        return ca.integrator("sim_held", "idas", g, 0.0, [dt], opts)
+    nx, nz = f.numel_in(1), f.numel_in(2)
+    base = {"max_num_steps": options.max_num_steps, "reltol": options.rtol, "suppress_algebraic": True,
+            "calc_ic": False, "abstolv": [options.atol] * nx + [max(options.atol, Z_ATOL)] * nz}
     xs, stats, wall = [np.asarray(x0, dtype=float)], {"method": "idas", "nsteps": 0}, 0.0
     for k in range(len(t_grid) - 1):
-        dt = float(t_grid[k + 1] - t_grid[k])
-        integ = model.cached(("idas_held", dt, options), lambda: make(dt))
-        z0 = model.consistent_z(float(t_grid[k]), xs[-1], p, U[k])
+        t0, t1 = float(t_grid[k]), float(t_grid[k + 1])
+        z0 = model.consistent_z(t0, xs[-1], p, U[k])
+        xdot0 = np.array(f(t0, xs[-1], z0, p, U[k])[0]).ravel()
+        integ = ca.integrator("sim_held", "idas", f, t0, [t1], dict(base, init_xdot=list(xdot0)))
         tic = time.perf_counter()
         try:
-            res = integ(x0=xs[-1], z0=z0, p=np.r_[p, t_grid[k]], u=U[k])
+            res = integ(x0=xs[-1], z0=z0, p=p, u=U[k])
         except RuntimeError as e:
-            raise SimulationError(f"idas failed in [{t_grid[k]:g}, {t_grid[k + 1]:g}] s: "
+            raise SimulationError(f"idas failed in [{t0:g}, {t1:g}] s: "
                                   f"{str(e).splitlines()[-1] if str(e) else e}") from None
         wall += time.perf_counter() - tic
         xs.append(np.array(res["xf"]).ravel())
