@@ -79,6 +79,9 @@ def scene_text(n: int, jacobian: str = "auto", modes: int = 3, ends: str = "clam
     return text if jacobian == "auto" else text.replace("{assembly: auto}", f"{{assembly: auto, jacobian: {jacobian}}}")
 
 
+STEPS = []   # the integrator's step count of each symflex_run (last run)
+
+
 def symflex_run(prep, b, opt, repeats):
     """(median integrator time, median whole-call time, tip (n_out, 2)) of simulate_scene."""
     from symflex.run import simulate_scene
@@ -87,6 +90,7 @@ def symflex_run(prep, b, opt, repeats):
         tic = time.perf_counter()
         r = simulate_scene(prep, b, opt)
         ti, tc = ti + [r.stats["wall_time_s"]], tc + [time.perf_counter() - tic]
+    STEPS.append(int(r.stats.get("nsteps", 0)))
     return statistics.median(ti), statistics.median(tc), np.column_stack([r.output("tip_x"), r.output("tip_y")])
 
 
@@ -95,7 +99,7 @@ def symflex_limited(prep, b, opt, repeats, limit):
     def work(conn):
         try:
             for _ in range(repeats):
-                conn.send(symflex_run(prep, b, opt, 1))
+                conn.send((*symflex_run(prep, b, opt, 1), STEPS[-1]))
         except Exception as e:   # SimulationError, or anything else: reported by the parent
             conn.send(f"{type(e).__name__}: {e}")
 
@@ -117,6 +121,7 @@ def symflex_limited(prep, b, opt, repeats, limit):
     finally:
         proc.kill()
         proc.join()
+    STEPS.append(runs[-1][3])
     return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs), runs[-1][2]
 
 
@@ -152,10 +157,11 @@ def symflex_side(n, args, cache):
                 rows.append(("symflex", f"{modes} {short} modes/link, rk4, {k} steps/output", *run))
                 break
             say(f"  symflex {modes} {short} modes, rk4 {k} steps/output: bounded but wrong (treated as unstable)")
-        if not args.no_idas and modes == 3 and ends == "clamped-free":
+        if not args.no_idas and (modes == 3 or ends == "pinned-free"):
             say(f"  symflex N={n}: idas rtol 1e-6 (limit {args.idas_limit:g} s per run)")
             run = symflex_limited(prep, b, Options("idas", 1e-6, 1e-8), args.repeats, args.idas_limit)
-            rows.append(row("symflex", f"{modes} modes/link, idas, rtol 1e-6, atol 1e-8", run))
+            steps = f", {STEPS[-1]} steps" if not isinstance(run, str) else ""
+            rows.append(row("symflex", f"{modes} {short} modes/link, idas 1e-6{steps}", run))
     # the reference's own error: its time-step error (RK4: (half - ref) / 15) plus at most its truncation
     # error, bounded by the change from one mode fewer (the modal series converges monotonically here)
     return rows, tip_errors(half, ref[2])[0] / 15.0 + tip_errors(fewer, ref[2])[0]
