@@ -9,72 +9,18 @@ about the body's plane, ...), then what a nondimensional group estimates to be b
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
 
 from .effects import EFFECTS, MODE_EFFECTS, Decision, EffectReport, mode_classes
+from .effects_motion import UNBOUNDED as _UNBOUNDED
+from .effects_motion import MotionBounds, motion_bounds, one_body_motion  # noqa: F401  (re-exported)
+from .effects_motion import prescribed_motion as _prescribed_motion
 from .expr import Num
 from .validate import SceneError
 
-_SAMPLES = 2001            # time samples for the bounds of a prescribed motion
 _ZERO = 1e-11              # relative size below which an invariant counts as zero
-
-
-# ---------------------------------------------------------------------------
-# what the scene's motion can do
-# ---------------------------------------------------------------------------
-@dataclass(frozen=True)
-class MotionBounds:
-    """Bounds of the frame motion over the run (inf: not known in advance)."""
-
-    omega: float          # max |omega|, rad/s
-    speed: float          # max |v| of the origin, m/s
-    accel: float          # max |a| of the origin, plus |g|, m/s^2
-    omega_dot: float      # max |d omega / dt|
-    rotating: bool        # omega not identically zero
-    axis: np.ndarray | None  # fixed rotation axis (body components) if known
-
-
-_UNBOUNDED = MotionBounds(math.inf, math.inf, math.inf, math.inf, True, None)   # a motion not known in advance
-
-
-def _prescribed_motion(scene):
-    """A prescribed motion in CasADi: (time symbol t, angle theta(t), origin R(t))."""
-    import casadi as ca
-
-    from . import expr as ex
-    t = ca.SX.sym("t")
-    vals = {k: float(v) for k, v in scene.parameters.items()}
-    vals["t"] = t
-    th = ca.SX(ex.to_casadi(scene.motion.angle, vals))
-    return t, th, ca.vertcat(*[ca.SX(ex.to_casadi(e, vals)) for e in scene.motion.position])
-
-
-def motion_bounds(scene, body_at_rest: bool) -> MotionBounds:
-    """Bounds of the frame's motion: sampled from a prescribed motion, from the initial state of a free one."""
-    g = float(np.linalg.norm(scene.gravity))
-    if scene.motion.kind == "prescribed":
-        import casadi as ca
-        t, th, R = _prescribed_motion(scene)
-        thd, Rd = ca.jacobian(th, t), ca.jacobian(R, t)
-        thdd, Rdd = ca.jacobian(thd, t), ca.jacobian(Rd, t)
-        f = ca.Function("bounds", [t], [thd, thdd, ca.norm_2(Rd), ca.norm_2(Rdd)])
-        ts = np.linspace(0.0, scene.simulation.t_end, _SAMPLES)
-        w, wd, v, a = (np.abs(np.array(x)).ravel() for x in f.map(_SAMPLES)(ts.reshape(1, -1)))
-        rotating = ca.depends_on(th, t)
-        return MotionBounds(float(w.max()), float(v.max()), float(a.max()) + g, float(wd.max()), bool(rotating),
-                            np.array(scene.motion.axis))
-    ini = scene.initial
-    om = float(np.linalg.norm(ini.angular_velocity))
-    loaded = bool(scene.loads) or g > 0
-    if body_at_rest and om == 0 and not loaded:
-        return MotionBounds(0.0, float(np.linalg.norm(ini.velocity)), 0.0, 0.0, False, None)
-    if loaded:
-        return _UNBOUNDED
-    axis = np.array(ini.angular_velocity) / om if om > 0 else None
-    return MotionBounds(om, float(np.linalg.norm(ini.velocity)), 0.0, 0.0, True, axis)
 
 
 def _zero(a) -> bool:
@@ -180,7 +126,21 @@ def resolve(scene, spec_body, body, inv, inv_linear) -> EffectReport:
         else:
             decisions.append(_auto(e, c))
     dropped_modes = _dropped_modes(decisions, c.classes, spec_body, body)
-    return EffectReport(es.mode, es.tolerance, tuple(decisions), tuple(sorted(set(dropped_modes))))
+    return EffectReport(es.mode, es.tolerance, tuple(decisions), tuple(sorted(set(dropped_modes))),
+                        c.motion_note if es.mode == "auto" and spec_body.source_type != "rigid" else "")
+
+
+def _bounds(scene, spec_body, at_rest: bool):
+    """(MotionBounds, where they came from) of the body's frame; only ``auto`` reads them (sampling costs a
+    little). A jointed body's come from the scene's ``effects.motion`` (symflex.effects_motion)."""
+    if scene.effects.mode != "auto":
+        return _UNBOUNDED, ""
+    if not scene.jointed:
+        return one_body_motion(scene, at_rest)
+    if spec_body.source_type == "rigid":    # no elastic terms to decide: every estimate is zero or absent
+        return _UNBOUNDED, "a rigid body"
+    found = scene.effects.body_motion(spec_body.name)
+    return found if found is not None else (_UNBOUNDED, "not bounded: no pre-run of the jointed scene")
 
 
 def _context(scene, spec_body, body, inv, inv_linear) -> SimpleNamespace:
@@ -189,21 +149,24 @@ def _context(scene, spec_body, body, inv, inv_linear) -> SimpleNamespace:
     planar = scene.planar
     n = inv.n_modes
     ini = scene.initial
-    at_rest = not any(ini.modes) and not any(ini.mode_rates)
-    # the motion's bounds matter only to auto (and sampling a prescribed motion costs a little)
-    mb = motion_bounds(scene, at_rest) if scene.effects.mode == "auto" else _UNBOUNDED
+    modes, rates = (spec_body.initial_modes, spec_body.initial_mode_rates) if scene.jointed else \
+        (ini.modes, ini.mode_rates)
+    at_rest = not any(modes) and not any(rates)
+    mb, note = _bounds(scene, spec_body, at_rest)
     prescribed = scene.motion.kind == "prescribed"
-    axis = np.array([0.0, 0.0, 1.0]) if planar else mb.axis
+    axis = np.array([0.0, 0.0, 1.0]) if planar else None if mb.axis is None else np.asarray(mb.axis, dtype=float)
     K = np.diag(inv.K) if n else np.zeros(0)
     Me = np.diag(inv.Me) if n else np.zeros(0)
     w2 = np.where(K > 0, K / np.where(Me > 0, Me, 1.0), 0.0)
     # A relative stiffness change r shifts a frequency by r/2: in a free vibration (modes moving at t = 0) the
     # phase error grows to r/2 * omega_j * t_end, so the estimate is r times max(1, omega_j t_end / 2);
     # a response forced from rest is quasi-static-like and changes by about r.
-    free_vibration = not at_rest
+    # A jointed body's modes are excited by its joints (a drive started at speed, a torque step): it vibrates
+    # freely as well as it is forced, so it is counted as a free vibration even when it starts at rest.
+    free_vibration = not at_rest or scene.jointed
     drift = np.maximum(1.0, 0.5 * np.sqrt(w2) * scene.simulation.t_end) if free_vibration else np.ones(n)
     return SimpleNamespace(
-        scene=scene, spec_body=spec_body, body=body, inv=inv, n=n, mb=mb,
+        scene=scene, spec_body=spec_body, body=body, inv=inv, n=n, mb=mb, motion_note=note, jointed=scene.jointed,
         classes=mode_classes(body, spec_body.source_type), prescribed=prescribed,
         reactions=any(o.kind.startswith("reaction") for o in scene.outputs),
         fixed_origin=prescribed and mb.speed == 0.0,
@@ -213,7 +176,8 @@ def _context(scene, spec_body, body, inv, inv_linear) -> SimpleNamespace:
         J2g=inv.J2 - inv_linear.J2 if inv.second_order else None,     # its geometric part
         G=_planar_view(inv.G, "vec_z", planar) if n > 1 else np.zeros(0),
         J1f=_axis_form(inv.J1, axis) if n else np.zeros(0), drift=drift,
-        drift_note=" x max(1, omega_j t_end / 2) (free vibration)" if free_vibration else "")
+        drift_note=("" if not free_vibration else " x max(1, omega_j t_end / 2) (free vibration"
+                    + (": modes excited by the joints)" if at_rest else ")")))
 
 
 def _diag_ratio(c: SimpleNamespace, T3) -> float:
@@ -288,7 +252,7 @@ def _auto(e: str, c: SimpleNamespace) -> Decision:
             return _drop(e, "prescribed rotation about a fixed origin without reaction outputs: the transport "
                          "terms enter only the reactions, and v . (omega x S) vanishes")
         return _keep(e, f"the frame rotates (max |omega| = {mb.omega:.3g} rad/s)" if math.isfinite(mb.omega) else
-                     "the frame may rotate (loads on a free frame)")
+                     "the frame may rotate" + (" (a jointed body)" if c.jointed else " (loads on a free frame)"))
     if e == "rigid_coupling":
         if prescribed and fixed_origin and mb.omega_dot == 0 and not reactions:
             return _drop(e, "prescribed constant-rate rotation about a fixed origin without reaction outputs: "
@@ -300,17 +264,22 @@ def _auto(e: str, c: SimpleNamespace) -> Decision:
         return _inertia_variation(e, c)
     if e == "coriolis_coupling":
         if not prescribed:
-            return _keep(e, "a rotating free frame: G enters its angular momentum")
+            return _keep(e, "a jointed body: G enters its angular momentum, coupled to the joints" if c.jointed
+                         else "a rotating free frame: G enters its angular momentum")
         if reactions:
             return _keep(e, "reaction outputs see Gamma(eta)")
         return _by_estimate(e, _coriolis_estimate(c), "Omega |G_jk| / (sqrt(M_jj M_kk) omega)" + c.drift_note, c)
     if e == "geometric_stiffening":
         return _geometric_stiffening(e, c)
     if e == "axial_modes":
+        if c.jointed:
+            return _keep(e, "a jointed body: its joints' loads may drive the axial modes")
         if _axial_unexcited(c.scene, c.classes["axial"]):
             return _drop(e, "nothing drives the axial modes (no rotation, axial acceleration, force or gravity)")
         return _keep(e, "the axial modes are driven (rotation, axial acceleration, forces or gravity)")
     if e == "out_of_plane":
+        if c.jointed:
+            return _keep(e, "a jointed 3-D scene: the symmetry about the body's plane is checked for one body only")
         if _in_plane_symmetric(c.scene, c.body, c.classes["out_of_plane"]):
             return _drop(e, "the scene is symmetric about the xy plane: out-of-plane modes stay zero")
         return _keep(e, "out-of-plane motion is excited")
@@ -331,7 +300,7 @@ def _by_estimate(e: str, est: float, what: str, c: SimpleNamespace) -> Decision:
     if est < tol:
         return _drop(e, f"{what} = {est:.3g} < tolerance {tol:g}", est)
     return _keep(e, f"{what} = {est:.3g} >= tolerance {tol:g}" if math.isfinite(est) else
-                 f"{what} not bounded in advance (loads on a free frame)", est)
+                 f"{what} not bounded in advance" + ("" if c.jointed else " (loads on a free frame)"), est)
 
 
 def _still_frame(e: str, c: SimpleNamespace) -> Decision:
@@ -360,7 +329,8 @@ def _damping(e: str, c: SimpleNamespace) -> Decision:
 def _inertia_variation(e: str, c: SimpleNamespace) -> Decision:
     """A rotating frame: J(eta) enters a free frame's rotation, the reactions, or the modes by its J1 load."""
     if not c.prescribed:
-        return _keep(e, "a rotating free frame: J(eta) enters its rotation")
+        return _keep(e, "a jointed body: J(eta) enters its rotation, coupled to the joints" if c.jointed
+                     else "a rotating free frame: J(eta) enters its rotation")
     if c.reactions:
         return _keep(e, "reaction outputs see J(eta)")
     J1f = c.J1f

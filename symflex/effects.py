@@ -39,6 +39,13 @@ class EffectsSpec:
     mode: str = "all"
     names: tuple = EFFECTS
     tolerance: float = DEFAULT_TOLERANCE
+    # jointed scenes under auto: (body name, MotionBounds, where they came from) per flexible body, filled in
+    # by symflex.effects_motion before the bodies are resolved
+    motion: tuple = ()
+
+    def body_motion(self, name: str):
+        """(MotionBounds, note) of body ``name`` from :attr:`motion`, or None."""
+        return next(((mb, note) for n, mb, note in self.motion if n == name), None)
 
 
 def parse_effects(value, tolerance) -> EffectsSpec:
@@ -83,6 +90,7 @@ class EffectReport:
     tolerance: float
     decisions: tuple
     dropped_modes: tuple = ()      # indices (0-based) of the source body's modes removed
+    motion: str = ""               # auto: where the bounds of the frame motion came from
 
     def status(self, effect: str) -> str:
         return next(d.status for d in self.decisions if d.effect == effect)
@@ -103,15 +111,18 @@ class EffectReport:
         return frozenset(e for e in EQUATION_EFFECTS if self.off(e))
 
     def to_dict(self) -> dict:
-        return {"mode": self.mode, "tolerance": self.tolerance, "kept": list(self.kept),
-                "dropped": list(self.dropped),
-                "absent": [d.effect for d in self.decisions if d.status == "absent"],
-                "effects": {d.effect: d.to_dict() for d in self.decisions},
-                "dropped_modes": [i + 1 for i in self.dropped_modes]}
+        d = {"mode": self.mode, "tolerance": self.tolerance, "kept": list(self.kept),
+             "dropped": list(self.dropped),
+             "absent": [d.effect for d in self.decisions if d.status == "absent"],
+             "effects": {d.effect: d.to_dict() for d in self.decisions},
+             "dropped_modes": [i + 1 for i in self.dropped_modes]}
+        if self.motion:
+            d["motion"] = self.motion
+        return d
 
     def lines(self) -> list[str]:
-        """One line per effect, for people."""
-        out = []
+        """One line per effect, for people (after one on the motion bounds under ``auto``)."""
+        out = [f"{'(motion bounds)':22s} {self.motion}"] if self.motion else []
         for d in self.decisions:
             est = "" if d.estimate is None else (f" [estimate {d.estimate:.3g}]" if math.isfinite(d.estimate)
                                                  else " [estimate unbounded]")

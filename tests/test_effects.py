@@ -317,10 +317,10 @@ def test_effects_list_and_single_name():
     assert parse_scene(SCENES["damped"] + "effects: damping\n", EX).effects.names == ("damping",)
 
 
-def test_jointed_scenes_take_all_or_a_list_not_auto():
+def test_jointed_scenes_take_all_a_list_or_auto():
+    """auto on jointed bodies: tests/test_effects_jointed.py."""
     text = (EX / "two_link_arm.yaml").read_text()
-    with pytest.raises(SceneError, match="effects: auto needs a one-body scene"):
-        parse_scene(text + "\neffects: auto\n", EX)
+    assert parse_scene(text + "\neffects: auto\n", EX).effects.mode == "auto"
     assert parse_scene(text + "\neffects: all\n", EX).effects.mode == "all"
     assert parse_scene(text + "\neffects: [rigid_coupling, gyroscopic]\n", EX).effects.mode == "list"
 
