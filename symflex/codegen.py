@@ -117,6 +117,12 @@ def atomic_output(path: Path, suffix: str = ".tmp", mode: int | None = None):
         raise
 
 
+# GCC 12's -Wdangling-pointer flags CasADi's call frames when a called function's output is a scalar: the
+# address of the caller's local is stored in the res array passed to the callee and used only during the
+# call (a false positive; seen on a one-degree-of-freedom system). Only that warning, only on GCC >= 12.
+DANGLING_POINTER_NOTE = ("#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 12\n"
+                         "#pragma GCC diagnostic ignored \"-Wdangling-pointer\"\n#endif\n")
+
 _DEF = re.compile(r"^((?:static |CASADI_SYMBOL_EXPORT )[^;(=]*\b\w+)\(([^)]*)\) \{$")
 
 
@@ -186,7 +192,7 @@ def generate(model: CasadiModel, directory: str | Path, manifest: dict) -> CodeB
         for key in sorted(model.functions):
             cg.add(model.functions[key])
         cg.generate(tmp + os.sep)
-        c_src = mark_unused_parameters(Path(tmp, cname).read_text())
+        c_src = DANGLING_POINTER_NOTE + mark_unused_parameters(Path(tmp, cname).read_text())
         h_src = Path(tmp, f"{name}.h").read_text()
     write_atomic(directory / cname, c_src)
     write_atomic(directory / f"{name}.h", h_src)
