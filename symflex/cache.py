@@ -33,13 +33,16 @@ log = logging.getLogger(__name__)
 #: What the scene-building ones (bench, prune) change about a model enters the content hash
 #: through the scene or ``Structure.key()`` (e.g. the pruned terms), not through their source.
 EXCLUDED = frozenset({
+    "animate.py",     # videos of a run (symflex animate)
     "bench.py",       # work-precision reports: builds variant scenes, times the libraries
     "cli.py",         # argument parsing and printing
     "fmu.py",         # packs a cached build into an FMU (compiled outside the cache)
     "latex.py",       # LaTeX of the equations (a document, not the library)
     "linearize.py",   # natural frequencies from the compiled functions
+    "plots.py",       # mode shapes and Campbell pictures of symflex modes
     "prune.py",       # term selection; the pruned set is in Structure.key() and so in the hash
     "run.py",         # loads libraries, runs simulations, writes results
+    "shapes.py",      # drawn bodies: the assembly's kinematic pass, evaluated in Python
     "simulate.py",    # integrators over the compiled functions
     "sweep.py",       # runs one build over a parameter grid
 })

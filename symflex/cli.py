@@ -5,7 +5,7 @@
     symflex run [SCENE] [--out DIR]             derive, generate, build (or reuse), simulate
     symflex generate SCENE --out DIR             write the C project (--compile: build it; --values: p and x0 in C)
     symflex fmu SCENE [--out DIR]                export an FMI 2.0 Model Exchange and Co-Simulation FMU
-    symflex sweep SCENE --set NAME=v1,v2 ...     run over a grid of scene parameters on one build
+    symflex sweep SCENE --set NAME=v1,v2 ...     run over a grid of parameters or body values on one build
     symflex equations SCENE [--frame F|all] [--out DIR]   LaTeX of the simplified equations
     symflex modes SCENE [--out DIR]              natural frequencies about a steady motion, Campbell sweep
     symflex animate SCENE [--out DIR]            a video (MP4, else GIF) of the bodies in motion, deformation magnified
@@ -98,14 +98,14 @@ def cmd_fmu(args) -> int:
 
 def cmd_sweep(args) -> int:
     from .scene import load_scene
-    from .sweep import parse_settings, sweep_csv, sweep_scene, write_sweep
+    from .sweep import parse_settings, sweep_scene, sweep_table, write_sweep
     scene = load_scene(args.scene)
     grid = parse_settings(scene, args.set)
     r = sweep_scene(scene, grid, args.workers, args.scheduler, Path(args.cache) if args.cache else None,
                     _progress(args.quiet))
     out = Path(args.out) if args.out else Path("out") / scene.name / "sweep"
     files = write_sweep(r, out, f"{scene.name}: sweep over {', '.join(r.names)}")
-    print(sweep_csv(r), end="")
+    print(sweep_table(r), end="")
     for f in files.values():
         print(f)
     return 0
@@ -235,10 +235,12 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--cache", help="build cache directory (default: $SYMFLEX_CACHE or ~/.cache/symflex)")
     f.add_argument("-q", "--quiet", action="store_true")
     f.set_defaults(func=cmd_fmu)
-    w = sub.add_parser("sweep", help="run a scene over a grid of its parameters, on one build")
+    w = sub.add_parser("sweep", help="run a scene over a grid of its parameters or body values, on one build")
     w.add_argument("scene")
-    w.add_argument("--set", action="append", default=[], metavar="NAME=v1,v2,...",
-                   help="a scene parameter and its values (repeat for a grid)")
+    w.add_argument("--set", action="append", default=[], metavar="NAME=VALUES",
+                   help="a scene parameter (Os) or a body value (bodies[0].beam.E, or <body name>.E) and its "
+                        "values: v1,v2,... or start:stop:count (count evenly spaced, ends included); repeat "
+                        "for a grid. A body value that changes the structure (a mode count) is refused")
     w.add_argument("--out", help="output directory (default: out/<scene name>/sweep)")
     w.add_argument("--workers", type=int, default=None, help="worker processes (default: the CPU count)")
     w.add_argument("--scheduler", default="auto", choices=("auto", "dask", "processes", "serial"),

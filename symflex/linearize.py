@@ -91,6 +91,14 @@ def campbell(prep: Prepared, b: Build, parameter: str, values, t: float | None =
     return out
 
 
+def mode_rows(m, an) -> list:
+    """The rows ``symflex modes`` prints and writes to modes.csv: (mode, frequency in Hz, damping
+    ratio, omega_bar = 2 pi f x ``frequency_scale`` or None), for the first ``an.n_frequencies``."""
+    sc = an.frequency_scale
+    return [(k, float(f), float(z), 2 * np.pi * float(f) * sc if sc else None)
+            for k, (f, z) in enumerate(zip(m.frequencies_hz[:an.n_frequencies], m.damping_ratios), start=1)]
+
+
 def run_modes(scene, out, cache=None, progress=None) -> dict:
     """Everything ``symflex modes`` does: modes.csv, and with a sweep campbell.csv and campbell.png."""
     import csv
@@ -110,12 +118,19 @@ def run_modes(scene, out, cache=None, progress=None) -> dict:
     m = linear_modes(prep, b, an.time)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["mode", "frequency_hz", "damping_ratio"])
-    for k, (f, z) in enumerate(zip(m.frequencies_hz[:an.n_frequencies], m.damping_ratios), start=1):
-        w.writerow([k, repr(float(f)), repr(float(z))])
+    rows = mode_rows(m, an)
+    w.writerow(["mode", "frequency_hz", "damping_ratio"] + (["omega_bar"] if an.frequency_scale else []))
+    for k, f, z, wb in rows:
+        w.writerow([k, repr(f), repr(z)] + ([repr(wb)] if wb is not None else []))
     files["modes"] = out / "modes.csv"
     write_atomic(files["modes"], buf.getvalue())
-    result = {"modes": m, "files": files}
+    from . import plots
+    t_lin = scene.simulation.t_end if an.time is None else float(an.time)
+    files["modes_png"] = out / "modes.png"
+    say("plotting the mode shapes")
+    shown = plots.plot_mode_shapes(prep, b, m, t_lin, files["modes_png"], scene.name,
+                                   min(an.n_frequencies, plots.SHOW))
+    result = {"modes": m, "files": files, "mode_shapes": shown, "rows": rows}
     if an.sweep_parameter:
         sweep = campbell(prep, b, an.sweep_parameter, an.sweep_values, an.time, say)
         nf = an.n_frequencies
@@ -137,25 +152,11 @@ def run_modes(scene, out, cache=None, progress=None) -> dict:
         files["campbell"] = out / "campbell.csv"
         write_atomic(files["campbell"], buf.getvalue())
         files["campbell_png"] = out / "campbell.png"
-        _plot_campbell(an.sweep_parameter, np.array(an.sweep_values), table, cols, files["campbell_png"], scene.name)
+        rates = plots.rotation_rates(prep, sweep, an.sweep_parameter, an.sweep_values, t_lin, b)
+        lines = plots.engine_orders(rates, conv)
+        plots.plot_campbell(an.sweep_parameter, np.array(an.sweep_values), table, cols, files["campbell_png"],
+                            scene.name, lines)
         result["campbell"] = (np.array(an.sweep_values), table, cols)
+        result["rotation_rates"], result["engine_orders"] = rates, lines
     return result
 
-
-def _plot_campbell(par, vals, table, cols, path, title):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    for k, c in enumerate(cols):
-        ax.plot(vals, table[:, k], "o-", ms=3, label=c)
-    ax.set_xlabel(par)
-    ax.set_ylabel("frequency" + (" (dimensionless)" if cols[0].startswith("omega") else " [Hz]"))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"{title}: Campbell diagram")
-    fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
