@@ -54,6 +54,7 @@ from .bench_report import (MODEL_COLUMNS, WP_COLUMNS, _csv, _fmt, _opt_text, _sa
 from .codegen import write_atomic
 from .pipeline import build, prepare
 from .run import simulate_scene
+from .progress import count
 from .scene import Scene
 from .simulate import Options, SimulationError, SimulationResult
 
@@ -193,7 +194,11 @@ def _work_precision(run: BenchRun, y_ref: np.ndarray) -> list[dict]:
     cases = [(m, tolerance_options(m, r, run.scale, mns)) for m in ("idas", "cvodes", "adams")
              for r in run.settings.tolerances]
     cases += [("rk", Options("rk", rk_steps=k, max_num_steps=mns)) for k in run.settings.rk_steps]
-    rows = (_work_precision_row(run, m, opt, y_ref) for m, opt in cases)
+    rows = []
+    for k, (m, opt) in enumerate(cases, 1):
+        rows.append(_work_precision_row(run, m, opt, y_ref))
+        count(run.say, "work-precision", k, len(cases),
+              f"{m} rk_steps {opt.rk_steps}" if m == "rk" else f"{m} rtol {opt.rtol:g}")
     return [row for row in rows if row is not None]
 
 

@@ -52,6 +52,7 @@ class _Measurement(NamedTuple):
     result: SimulationResult    # the last of the timed runs at the scene's own settings
     sim_time_s: float           # their median integration time
     eval_force_s: float         # seconds per evaluation of the force function (force_eval_time)
+    mapped: object = None       # frame_map.MappedState: the scene's initial state in this model (None: its own)
 
 
 def _measure_variant(run: BenchRun, label: str, sc: Scene, models: list[dict]) -> _Measurement | None:
@@ -67,20 +68,54 @@ def _measure_variant(run: BenchRun, label: str, sc: Scene, models: list[dict]) -
             return None
         run.say(f"model axis: {label}")
         vb = build(vprep, run.cache, lambda m, _l=label: run.say(f"  {_l}: {m}"))
+    mapped = None if label == "scene" else mapped_initial_state(run, vprep, vb)
     run.say(f"model axis: {label}: timing the force function and the simulation")
-    vres, vt = timed_runs(vprep, vb, run.own_opt, run.settings.repeats)
+    if mapped is None:
+        vres, vt = timed_runs(vprep, vb, run.own_opt, run.settings.repeats)
+    else:   # from the scene's physical initial state (the same material-point motion)
+        vres, vt = _timed_runs_from(vprep, vb, run.own_opt, run.settings.repeats, mapped.x0)
     ev = force_eval_time(vb, vprep, vres)
-    return _Measurement(vprep, vb, vres, vt, ev)
+    return _Measurement(vprep, vb, vres, vt, ev, mapped)
+
+
+def mapped_initial_state(run: BenchRun, vprep, vb):
+    """The scene's initial state (its consistent x0) carried into the variant's model through the body's
+    material points (:func:`symflex.frame_map.map_state`); None where that does not apply (not one free
+    root body: a prescribed motion or joints drive the frame, and the variant keeps the scene's initial
+    block)."""
+    from .frame_map import map_state
+    if len(run.scene.bodies) != 1 or run.scene.motion.kind != "free":
+        return None
+    src, dst = load_model(run.b), load_model(vb)
+    project = None
+    if vprep.structure.constraint_axes:
+        p = parameter_vector(vprep, dst.layout)
+        f = dst.function("tisserand_project")
+        def project(x, f=f, p=p, m=dst):
+            return np.array(f(0.0, x, p, m.u_or_default(0.0, p))).ravel()
+    return map_state(run.prep, src.layout, run.pilot.x[0], vprep, dst.layout, project)
+
+
+def _timed_runs_from(prep, b, opt, repeats: int, x0) -> tuple[SimulationResult, float]:
+    """As :func:`symflex.bench_common.timed_runs`, from the initial state ``x0``."""
+    import statistics
+
+    from .run import simulate_scene
+    times, res = [], None
+    for _ in range(repeats):
+        res = simulate_scene(prep, b, opt, x0=x0)
+        times.append(res.stats["wall_time_s"])
+    return res, statistics.median(times)
 
 
 def _model_row(run: BenchRun, reference: dict, y0_ref: float, label: str, frame: str, n_set,
                measured: _Measurement) -> dict:
     """The row of models.csv of one measured variant (the build manifest's counts, sizes and timings)."""
-    vprep, vb, vres, vt, ev = measured
+    vprep, vb, vres, vt, ev, mapped = measured
     # the build manifest, read as a dict: .get("functions"), .get("counts"), .get("c_bytes")
     fn = {f["key"]: f for f in vb.manifest.get("functions", [])}
     y0 = float(vres.output(run.output)[0])
-    note = _model_note(run, reference, frame, y0, y0_ref)
+    note = _model_note(run, reference, frame, y0, y0_ref, mapped)
     tm = dict(vb.timings)
     if label == "scene":
         label = f"scene ({frame}, modes {n_set if n_set is not None else 'all'})"
@@ -93,16 +128,22 @@ def _model_row(run: BenchRun, reference: dict, y0_ref: float, label: str, frame:
         "derive_s": tm.get("derive_s"), "lower_s": tm.get("lower_s"),
         "generate_s": tm.get("generate_s"), "compile_s": tm.get("compile_s"),
         "eval_force_s": ev, "sim_time_s": vt, "steps": steps_taken(vres, run.own_opt),
-        "error": relative_error(vres.output(run.output), reference["y"]), "note": note}
+        "error": relative_error(vres.output(run.output), reference["y"]), "note": note,
+        "map_position_residual": None if mapped is None else mapped.position_residual,
+        "map_velocity_residual": None if mapped is None else mapped.velocity_residual / max(mapped.velocity_scale, 1e-300)}
 
 
-def _model_note(run: BenchRun, reference: dict, frame: str, y0: float, y0_ref: float) -> str:
+def _model_note(run: BenchRun, reference: dict, frame: str, y0: float, y0_ref: float, mapped=None) -> str:
     """Why a variant's error is not an integration error: another system, or another initial state ("" if
     neither)."""
     scene, output = run.scene, run.output
     if scene.motion.kind == "prescribed" and (frame == "attached") != (scene.bodies[0].frame == "attached"):
         return ("a different system: the prescribed motion drives the frame origin, and this frame puts "
                 "the origin elsewhere (attached: the source's origin; the others: the centre of mass)")
+    if mapped is not None and mapped.velocity_residual > 1e-9 * max(mapped.velocity_scale, 1e-300):
+        return (f"the scene's initial state is not representable in this basis: the mapped state misses the "
+                f"nodes' positions by up to {mapped.position_residual:.3g} m and their velocities by up to "
+                f"{mapped.velocity_residual:.3g} m/s (of {mapped.velocity_scale:.3g} m/s)")
     if abs(y0 - y0_ref) > 1e-9 * max(abs(y0_ref), reference["max_abs"], 1e-300):
         return (f"starts elsewhere: {output}(0) = {y0:.6g}, not {y0_ref:.6g} (initial.modes are "
                 "coordinates of this configuration's own modes)")

@@ -21,7 +21,7 @@ from .simulate import Options
 WP_COLUMNS = ["method", "rtol_or_steps", "steps", "time_s", "error"]
 MODEL_COLUMNS = ["label", "frame", "modes_setting", "n_modes", "total_ops", "force_instructions", "c_bytes",
                  "derive_s", "lower_s", "generate_s", "compile_s", "eval_force_s", "sim_time_s", "steps", "error",
-                 "note"]
+                 "map_position_residual", "map_velocity_residual", "note"]
 
 
 # ---------------------------------------------------------------------------
@@ -240,7 +240,11 @@ def _report_models(r: dict) -> list[str]:
          f"Each configuration is prepared, derived, generated and compiled into a fresh cache directory (so the "
          f"build times are real, not cache hits) and simulated with the scene's own settings "
          f"({_opt_text(r['own_options'])}). "
-         f"*error* is against the reference of the scene's own configuration: frames that carry the same physics "
+         f"*error* is against the reference of the scene's own configuration. Each other configuration of a free "
+         f"body starts from the scene's physical initial state: the positions and velocities of the body's "
+         f"nodes, fitted by mass-weighted least squares in its coordinates (exact for a complete basis; "
+         f"models.csv gives the fit's residuals, map_position_residual in m and map_velocity_residual relative "
+         f"to the largest node speed, and a note marks a fit that misses). Frames that carry the same physics "
          f"agree to about the integration error; other mode counts (or frames that change what the body is, "
          f"e.g. the origin the prescribed motion drives) differ by their modelling error. *force eval* is one "
          f"evaluation of the compiled `force` function (mass-matrix right-hand side): one call of "

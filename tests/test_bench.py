@@ -72,10 +72,11 @@ def test_report_files_exist_and_parse(bench):
     text = (out / "report.md").read_text()
     assert "**Recommendation:" in text and "Re-run: error" in text
     assert f"{r['reference']['error_estimate']:.3g}" in text
-    # frames with the same physics agree; free_modes rescales the modes, so initial.modes is another state
+    # frames with the same physics agree: each starts from the scene's state mapped through the nodes
+    # (symflex.frame_map), free_modes too although it rescales the modes
     by = {m["frame"]: m for m in r["models"]}
     assert by["attached"]["error"] < 1e-5 and by["tisserand"]["error"] < 1e-5
-    assert by["free_modes"]["note"].startswith("starts elsewhere")
+    assert by["free_modes"]["error"] < 1e-5 and by["free_modes"]["note"] == ""
     assert any("work-precision: idas rtol" in m for m in msgs)
 
 
@@ -101,7 +102,7 @@ def test_cli_wiring_and_bad_output(tmp_path, capsys):
     args = build_parser().parse_args(["bench", str(SCENE), "--out", str(tmp_path), "--quick",
                                       "--target-error", "1e-3", "--output", "omega_z"])
     assert args.func is cmd_bench and args.quick and args.target_error == 1e-3 and args.output == "omega_z"
-    assert main(["bench", str(SCENE), "--out", str(tmp_path), "--output", "nope", "-q"]) == 1
+    assert main(["bench", str(SCENE), "--out", str(tmp_path), "--output", "nope", "-q"]) == 2   # bad command line
     assert "stretch, omega_z" in capsys.readouterr().err
 
 
