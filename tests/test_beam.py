@@ -255,3 +255,81 @@ def test_helper_validation():
         beam_shape("free-free", 0, 0.5)
     assert beam_roots("free-free", 0).shape == (0,)
     assert beam_body("ax", **PAR, planes=(), n_modes=0, axial_modes=2, ends="clamped-free").n_modes == 2
+
+
+# -- rotary_inertia: the sections' rotary inertia rho I L in the rigid rotation, or none -----------------------
+
+
+@pytest.mark.parametrize("rotary", [True, False])
+def test_rotary_inertia_in_the_energy_of_a_rigid_rotation(rotary):
+    """A beam turning rigidly about its end at omega: T = (m L^2/3 + rho L I) omega^2 / 2 about a bending
+    axis and rho L (Iy + Iz) omega^2 / 2 about its own axis; with rotary_inertia off, m L^2/3 omega^2 / 2
+    and nothing about the axis."""
+    from symflex.invariants import compute_invariants
+    body = beam_body("b", **PAR, ends="clamped-free", planes=("y", "z"), n_modes=2, rotary_inertia=rotary)
+    J0 = compute_invariants(body).J0
+    L, rho, Iy, Iz = PAR["length"], PAR["rho"], PAR["Iy"], PAR["Iz"]
+    omega = 3.0
+    for axis, arm, section in ((0, 0.0, Iy + Iz), (1, MASS * L**2 / 3, Iy), (2, MASS * L**2 / 3, Iz)):
+        w = np.zeros(3)
+        w[axis] = omega
+        T = 0.5 * w @ J0 @ w
+        assert T == pytest.approx(0.5 * (arm + (rho * L * section if rotary else 0.0)) * omega**2, rel=1e-13, abs=0.0)
+
+
+HUB_BEAM = """
+name: hub_beam_rotary
+planar: true
+bodies:
+  - name: hub
+    rigid: {{mass: 1.0, inertia: [0, 0, {Jh}]}}
+    joint: {{type: revolute, parent: ground, axis: [0, 0, 1]}}
+  - name: beam
+    beam: {{length: 1.0, E: 1.0e+7, rho: 1000, A: 0.01, I: 1.0e-4, ends: clamped-free, planes: [y], modes: 1{extra}}}
+    joint: {{type: fixed, parent: hub, at: origin}}
+outputs:
+  w: {{kind: modal, body: beam, mode: 1}}
+simulation: {{t_end: 0.1}}
+"""
+
+
+def test_rotary_inertia_shifts_the_free_hub_frequency():
+    """A clamped beam (one mode) on a freely turning hub of inertia Jh: about rest, T = J th'^2/2 + S th' eta'
+    + m eta'^2/2 and V = k eta^2/2, so omega^2 = k J / (J m - S^2), with J = Jh + m L^2/3 (+ rho L I with the
+    section's rotary inertia), S = int rho A x phi dx, m = int rho A phi^2 dx, k = EI int phi''^2 dx from the
+    textbook shape (here rho L I, 2.6 % of J, lowers the frequency by 6 %)."""
+    from symflex.linearize import linear_modes
+    from symflex.pipeline import build, prepare
+    from symflex.scene import parse_scene
+    L, E, rho, A, I, Jh = 1.0, 1.0e7, 1000.0, 0.01, 1.0e-4, 0.5
+    from scipy.optimize import brentq
+    b = brentq(lambda z: 1.0 + np.cos(z) * np.cosh(z), 1.5, 2.5, xtol=1e-15)   # cos b cosh b = -1
+    x = np.linspace(0.0, L, 200001)
+    s, sig = b * x / L, (np.cosh(b) + np.cos(b)) / (np.sinh(b) + np.sin(b))
+    phi = textbook_shape("clamped-free", b, x / L)
+    d2 = (b / L)**2 * (np.cosh(s) + np.cos(s) - sig * (np.sinh(s) + np.sin(s)))
+    m_eta, S = rho * A * np.trapezoid(phi**2, x), rho * A * np.trapezoid(x * phi, x)
+    k = E * I * np.trapezoid(d2**2, x)
+    got = {}
+    for rotary in (True, False):
+        extra = "" if rotary else ", rotary_inertia: false"
+        prep = prepare(parse_scene(HUB_BEAM.format(Jh=Jh, extra=extra), "."))
+        got[rotary] = linear_modes(prep, build(prep)).frequencies_hz[0]
+        J = Jh + rho * A * L**3 / 3 + (rho * L * I if rotary else 0.0)
+        ref = np.sqrt(k * J / (J * m_eta - S**2)) / (2 * np.pi)
+        assert got[rotary] == pytest.approx(ref, rel=1e-8), (rotary, got[rotary], ref)
+    assert got[False] / got[True] - 1 > 1e-3              # the shift is real, and upward: less inertia
+
+
+def test_rotary_inertia_scene_key():
+    from symflex.scene import parse_scene
+    from symflex.validate import SceneError
+    block = "length: 1, E: 1, rho: 1, A: 1, I: 1, ends: clamped-free"
+    src = parse_scene(f"bodies:\n  - name: b\n    beam: {{{block}}}\n", ".").body.source
+    assert "rotary_inertia" not in src                      # the default, as every scene before the key
+    src = parse_scene(f"bodies:\n  - name: b\n    beam: {{{block}, rotary_inertia: false}}\n", ".").body.source
+    assert src["rotary_inertia"] is False
+    with pytest.raises(SceneError, match=r"bodies\[0\]\.beam\.rotary_inertia: must be true or false, got 'no'"):
+        parse_scene(f"bodies:\n  - name: b\n    beam: {{{block}, rotary_inertia: 'no'}}\n", ".")
+    with pytest.raises(ValueError, match="rotary_inertia: must be True or False, got 1"):
+        beam_body("b", **PAR, rotary_inertia=1)

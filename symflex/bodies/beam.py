@@ -3,8 +3,13 @@
 The beam lies on the body x axis from x = 0 to x = L. Bending modes (in the
 body y and/or z direction) and optional axial modes are evaluated in closed
 form at Gauss-Legendre nodes on the axis, which carry the mass form
-``diag(rho A w_q)``; the cross-section rotary inertia goes to
-``central_inertia``.
+``diag(rho A w_q)``; the cross-section rotary inertia (``rotary_inertia``) goes
+to ``central_inertia``: it enters the rigid rotation of the body only (the
+sections' rotation by the bending modes carries none: Euler-Bernoulli).
+
+With ``tip_mass`` or ``tip_inertia`` the bending modes are the exact
+eigenfunctions of the beam carrying a rigid tip body (``tip_loaded`` in
+:mod:`symflex.bodies.beam_shapes`).
 
 The shapes and quadrature rules are in :mod:`symflex.bodies.beam_shapes`, the
 Ritz and stiffening modes in :mod:`symflex.bodies.beam_modes`. This module
@@ -23,15 +28,15 @@ import numpy as np
 from ..validate import Reader, SceneError, check_number, check_point_names, check_seq
 from .base import MaterialPoint, ModalBody
 from .beam_modes import foreshortening, ritz, with_fourth_order
-from .beam_shapes import (ENDS, _N_PER_SEG, _auto_sizes, _axial_wavenumber, _check_count, _check_ends,
-                          _check_positive, _root, _unit_rule, beam_roots, beam_shape, mode_shapes)
+from .beam_shapes import (ENDS, _axial_wavenumber, _check_count, _check_ends, _check_positive, _quadrature, _root,
+                          beam_roots, beam_shape, mode_shapes, tip_loaded)
 
 __all__ = ["beam_body", "beam_roots", "beam_shape", "SCENE_KEYS", "parse_scene_source", "from_scene", "constrained"]
 
 _PLANES = ("y", "z")
 
 SCENE_KEYS = ("length", "E", "rho", "A", "I", "Iy", "Iz", "ends", "planes", "modes", "axial_modes",
-              "geometric_stiffening", "tip_mass", "tip_inertia", "stiffening_order", "spin", "points")
+              "geometric_stiffening", "tip_mass", "tip_inertia", "stiffening_order", "spin", "rotary_inertia", "points")
 """Keys of a scene's ``beam`` block (docs/scenes.md)."""
 
 
@@ -46,6 +51,7 @@ class _Beam:
     Iy: float
     Iz: float
     ends: str
+    shape_ends: str | tuple  # ends, or the tip-loaded key of the bending shapes
     planes: tuple          # in the order y, z
     n_modes: int           # per plane, kept
     n_basis: int           # per plane, analytic (more than n_modes for Ritz modes)
@@ -55,6 +61,7 @@ class _Beam:
     spin: np.ndarray | None
     ritz: bool
     fourth: bool
+    rotary_inertia: bool
     points: dict           # name -> x, root, mid and tip first
 
 
@@ -104,7 +111,7 @@ def _check_points(points, L: float) -> dict:
 
 
 def _check_arguments(name, length, E, rho, A, Iy, Iz, ends, planes, n_modes, axial_modes, points,
-                     geometric_stiffening, tip_mass, tip_inertia, stiffening_order, spin) -> _Beam:
+                     geometric_stiffening, tip_mass, tip_inertia, stiffening_order, spin, rotary_inertia) -> _Beam:
     """Validate :func:`beam_body`'s arguments, in the order of its parameters; ValueError names the first bad one."""
     if not isinstance(name, str) or not name:
         raise ValueError(f"name: must be a non-empty string, got {name!r}")
@@ -130,17 +137,20 @@ def _check_arguments(name, length, E, rho, A, Iy, Iz, ends, planes, n_modes, axi
         raise ValueError(f"stiffening_order: 4 is derived for inextensible bending in one plane: needs one entry "
                          f"in planes and axial_modes 0, got planes {list(planes)} and axial_modes {axial_modes}")
     spin = _check_spin(spin)
-    ritz_modes = bool((tip_mass or tip_inertia or spin is not None) and n_modes)
-    if ritz_modes and axial_modes:
+    if not isinstance(rotary_inertia, bool):
+        raise ValueError(f"rotary_inertia: must be True or False, got {rotary_inertia!r}")
+    ritz_modes = bool(spin is not None and n_modes)
+    if (ritz_modes or tip_mass or tip_inertia) and axial_modes:
         raise ValueError("tip_mass, tip_inertia, spin: not available together with axial_modes")
     axial_modes = _check_count("axial_modes", axial_modes)
+    shape_ends = tip_loaded(ends, tip_mass / (rho * A * L), tip_inertia / (rho * A * L**3))
     n_basis = max(4 * n_modes, n_modes + 16) if ritz_modes else n_modes
     planes = tuple(p for p in _PLANES if p in planes)
     if n_modes * len(planes) + axial_modes < 1:
         raise ValueError(f"n_modes, axial_modes: need at least one mode in total, got "
                          f"n_modes={n_modes} with planes={planes!r} and axial_modes={axial_modes}")
-    return _Beam(L, E, rho, A, Iy, Iz, ends, planes, n_modes, n_basis, axial_modes, tip_mass, tip_inertia, spin,
-                 ritz_modes, fourth, _check_points(points, L))
+    return _Beam(L, E, rho, A, Iy, Iz, ends, shape_ends, planes, n_modes, n_basis, axial_modes, tip_mass,
+                 tip_inertia, spin, ritz_modes, fourth, rotary_inertia, _check_points(points, L))
 
 
 def _catalogue(bm: _Beam) -> list:
@@ -150,7 +160,7 @@ def _catalogue(bm: _Beam) -> list:
     for fam, plane in enumerate(bm.planes):
         EI = E * (Iz if plane == "y" else Iy)
         for k in range(1, bm.n_basis + 1):
-            b = _root(ends, k)
+            b = _root(bm.shape_ends, k)
             f = b * b / (2.0 * math.pi * L * L) * math.sqrt(EI / (rho * A))
             cat.append((f, _PLANES.index(plane), k, plane, b, EI))
     for k in range(1, bm.axial_modes + 1):
@@ -158,17 +168,6 @@ def _catalogue(bm: _Beam) -> list:
         cat.append((lam / (2.0 * math.pi * L) * math.sqrt(E / rho), 2, k, "x", lam, E * A))
     cat.sort(key=lambda c: (c[0], c[1], c[2]))
     return cat
-
-
-def _quadrature(cat: list, n_quad) -> tuple[np.ndarray, np.ndarray]:
-    """Unit Gauss-Legendre nodes and weights: ``n_quad`` in total, or enough for the catalogue's modes."""
-    if n_quad is None:
-        sizes = _auto_sizes(max(c[4] for c in cat), max(c[2] for c in cat))
-    else:
-        n_quad = _check_count("n_quad", n_quad, 2)
-        n_seg = math.ceil(n_quad / _N_PER_SEG)
-        sizes = [n_quad // n_seg + (j < n_quad % n_seg) for j in range(n_seg)]
-    return _unit_rule(sizes)
 
 
 def _modal_stiffness(cat: list, strain: np.ndarray, w: np.ndarray, L: float) -> np.ndarray:
@@ -192,7 +191,7 @@ def _analytic_body(name: str, bm: _Beam, cat: list, xi: np.ndarray, w: np.ndarra
     nodes = np.zeros((N, 3))
     nodes[:, 0] = L * xi
     mass_form = np.diag(bm.rho * bm.A * L * w)
-    modes, pmodes, protat, strain = mode_shapes(cat, ends, L, xi, xi_pts)
+    modes, pmodes, protat, strain = mode_shapes(cat, bm.shape_ends, L, xi, xi_pts)
     stiffness = _modal_stiffness(cat, strain, w, L)
     material_points = {
         pname: MaterialPoint(position=np.array([L * xi_pts[j], 0.0, 0.0]),
@@ -200,13 +199,16 @@ def _analytic_body(name: str, bm: _Beam, cat: list, xi: np.ndarray, w: np.ndarra
         for j, pname in enumerate(bm.points)
     }
     n_b = bm.n_basis * len(bm.planes)
+    loads = "" if bm.shape_ends == ends else (f", modes carrying a tip body of {bm.tip_mass:g} kg and "
+                                              f"{bm.tip_inertia:g} kg m^2 (exact eigenfunctions)")
+    section = bm.rho * L * np.diag([bm.Iy + bm.Iz, bm.Iy, bm.Iz]) if bm.rotary_inertia else np.zeros((3, 3))
     second = None
     if geometric_stiffening:
         if ends == "free-free":
             raise ValueError("geometric_stiffening: needs a root that does not move axially "
                              "(ends clamped-free or pinned-free), got free-free")
-        second = foreshortening(cat, ends, xi, L)
-        psi2_pts = foreshortening(cat, ends, xi_pts, L)
+        second = foreshortening(cat, bm.shape_ends, xi, L)
+        psi2_pts = foreshortening(cat, bm.shape_ends, xi_pts, L)
         material_points = {k: MaterialPoint(p.position, p.modes, p.rotations, psi2_pts[:, :, j, :].copy())
                            for j, (k, p) in enumerate(material_points.items())}
     body = ModalBody(
@@ -215,12 +217,13 @@ def _analytic_body(name: str, bm: _Beam, cat: list, xi: np.ndarray, w: np.ndarra
         mass_form=mass_form,
         modes=modes,
         stiffness=stiffness,
-        central_inertia=bm.rho * L * np.diag([bm.Iy + bm.Iz, bm.Iy, bm.Iz]),
+        central_inertia=section,
         points=material_points,
         frequencies_hz=np.array([c[0] for c in cat]),
         second_order=second,
         source=(f"analytic Euler-Bernoulli beam, {ends}, L={L:g} m, "
-                f"{n_b} bending ({'+'.join(bm.planes) or 'none'}) + {bm.axial_modes} axial modes, {N} Gauss nodes"),
+                f"{n_b} bending ({'+'.join(bm.planes) or 'none'}) + {bm.axial_modes} axial modes, {N} Gauss nodes"
+                f"{loads}{'' if bm.rotary_inertia else ', no section rotary inertia'}"),
     )
     body.check()
     return body
@@ -228,7 +231,7 @@ def _analytic_body(name: str, bm: _Beam, cat: list, xi: np.ndarray, w: np.ndarra
 
 def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=("y",),
               n_modes=4, axial_modes=0, points=None, n_quad=None, geometric_stiffening=False,
-              tip_mass=0.0, tip_inertia=0.0, stiffening_order=2, spin=None) -> ModalBody:
+              tip_mass=0.0, tip_inertia=0.0, stiffening_order=2, spin=None, rotary_inertia=True) -> ModalBody:
     """A uniform Euler-Bernoulli beam on the body x axis, with analytic modes.
 
     Parameters
@@ -259,8 +262,10 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
         Mass (kg) and rotary inertia (kg m^2, about the bending axes) carried
         at x = L while the modes are computed (the bodies beyond a joint, as
         in assumed-mode models of manipulators). The body itself does not
-        carry them: they shape the modes only. The modes are then Ritz
-        combinations of ``max(4 n, n + 16)`` analytic modes per plane.
+        carry them: they shape the modes only. The bending modes are then the
+        exact eigenfunctions of the beam with that rigid tip body (tip
+        conditions EI w_xx = J w_xtt, EI w_xxx = M w_tt), and ``frequencies_hz``
+        its frequencies. They need ends clamped-free or pinned-free.
     geometric_stiffening : bool
         Also return the second-order shape functions of the axial
         foreshortening, psi2_ij(x) = -e_x int_0^x (v_i' v_j' + w_i' w_j') dxi
@@ -274,6 +279,10 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
         lowest modes of the spinning beam (centrifugal softening, and with ``geometric_stiffening``
         the stiffening), as Ritz combinations of ``max(4 n, n + 16)`` analytic modes per plane, for
         a beam that spends its time near that speed. The stiffness stays that of the beam at rest.
+        With tip loads, the basis is the tip-loaded beam's modes and the tip body spins with it.
+    rotary_inertia : bool
+        Give the body the sections' rotary inertia ``rho L diag(Iy + Iz, Iy, Iz)`` in its rigid
+        rotation (default); False leaves it out, as ANCF cable models do.
 
     Returns
     -------
@@ -282,7 +291,7 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
         mass ``rho A L`` with positive tip displacement.
     """
     bm = _check_arguments(name, length, E, rho, A, Iy, Iz, ends, planes, n_modes, axial_modes, points,
-                          geometric_stiffening, tip_mass, tip_inertia, stiffening_order, spin)
+                          geometric_stiffening, tip_mass, tip_inertia, stiffening_order, spin, rotary_inertia)
     cat = _catalogue(bm)
     xi, w = _quadrature(cat, n_quad)
     xi_pts = np.array([x / bm.L for x in bm.points.values()])
@@ -291,7 +300,7 @@ def beam_body(name, *, length, E, rho, A, Iy, Iz=None, ends="free-free", planes=
     if bm.ritz:
         body, T = ritz(body, bm.n_modes, len(bm.planes), bm.tip_mass, bm.tip_inertia, bm.spin, bm.rho * bm.A * length)
     if bm.fourth:
-        body = with_fourth_order(body, cat, bm.ends, bm.L, xi, w, xi_pts, T)
+        body = with_fourth_order(body, cat, bm.shape_ends, bm.L, xi, w, xi_pts, T)
     return body
 
 
@@ -359,6 +368,13 @@ def parse_scene_source(s: Reader, directory: Path) -> dict:
                axial_modes=s.number("axial_modes", 0, min=0, max=20, integer=True),
                geometric_stiffening=s.boolean("geometric_stiffening", False),
                tip_mass=s.number("tip_mass", 0.0, min=0), tip_inertia=s.number("tip_inertia", 0.0, min=0))
+    loaded = "tip_mass" if src["tip_mass"] else "tip_inertia" if src["tip_inertia"] else None
+    if loaded and src["ends"] == "free-free":
+        raise s.error(loaded, "modes under tip loads need a held root: ends clamped-free or pinned-free, got free-free")
+    if loaded and src["axial_modes"]:
+        raise s.error(loaded, f"not available together with axial_modes (got {src['axial_modes']})")
+    if not s.boolean("rotary_inertia", True):
+        src["rotary_inertia"] = False          # stored only when off: every scene before the key is unchanged
     _scene_stiffening(s, src)
     if s.has("spin"):
         spin = s.seq("spin", length=3)

@@ -1,8 +1,10 @@
-"""Modes of the analytic beam beyond its own analytic ones: Ritz combinations for a tip mass or a spin
-rate, the second-order (foreshortening) shapes and the fourth-order shapes with the quartic stiffness.
+"""Modes of the analytic beam beyond its own analytic ones: Ritz combinations for a spin rate, the
+second-order (foreshortening) shapes and the fourth-order shapes with the quartic stiffness.
 
 Used by :func:`symflex.bodies.beam.beam_body`; ``cat`` is its mode catalogue, one
-``(frequency Hz, family order, k, kind, wavenumber, stiffness EI or EA)`` per analytic mode.
+``(frequency Hz, family order, k, kind, wavenumber, stiffness EI or EA)`` per analytic mode, and
+``ends`` the end conditions of its shapes (a tip-loaded key of :mod:`symflex.bodies.beam_shapes`
+for a beam under tip loads, whose analytic modes are then already the exact ones).
 """
 
 from __future__ import annotations
@@ -113,6 +115,9 @@ def ritz(basis: ModalBody, n_keep: int, n_planes: int, tip_mass: float, tip_iner
          spin, m: float):
     """The lowest modes of the beam carrying a tip mass and inertia and spinning at ``spin`` (rad/s, body
     frame, about the frame origin), as Ritz combinations of ``basis``.
+
+    With tip loads, ``basis`` holds the tip-loaded beam's exact modes (so that at zero spin the Ritz modes
+    are exact); the tip body enters the Ritz mass only, not the centrifugal stiffness.
 
     Parameters
     ----------

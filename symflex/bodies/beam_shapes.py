@@ -4,6 +4,17 @@ Bending shapes are written in the basis ``exp(s - b), exp(-s), cos s, sin s``
 (``s = b xi``, ``b = beta L``, ``xi = x / L``) so that nothing overflows or
 cancels for large ``b``. Axial shapes are sines and cosines. The body built
 from them is :func:`symflex.bodies.beam.beam_body`.
+
+The end conditions ``ends`` are one of :data:`ENDS`, or, for a beam with its root
+held (clamped or pinned) that carries a rigid tip body at x = L, the key
+``tip_loaded(ends, mu, j)``: tip mass ratio ``mu = M / (rho A L)`` and rotary
+inertia ratio ``j = J / (rho A L^3)``. Its shapes are the exact eigenfunctions
+of that problem, with the tip conditions (primes are d/dxi)
+
+    phi''(1) = j b^4 phi'(1)       (the tip body's inertia moment),
+    phi'''(1) = -mu b^4 phi(1)     (its inertia force),
+
+orthogonal in the mass form that includes the tip body (not in the beam's own).
 """
 
 from __future__ import annotations
@@ -13,13 +24,43 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["ENDS", "beam_roots", "beam_shape", "mode_shapes"]
+__all__ = ["ENDS", "beam_roots", "beam_shape", "mode_shapes", "tip_loaded"]
 
 ENDS = ("clamped-free", "free-free", "pinned-free")
 _N_PER_SEG = 16  # Gauss points per quadrature segment
 
 
+def tip_loaded(ends: str, mu: float, j: float):
+    """The end-condition key of a beam carrying a tip body (module docstring); ``ends`` when both are 0.
+
+    Parameters
+    ----------
+    ends : {"clamped-free", "pinned-free"}
+        Root condition (the tip is free but for the tip body).
+    mu, j : float
+        Tip mass ratio ``M / (rho A L)`` and rotary inertia ratio ``J / (rho A L^3)``, >= 0.
+
+    Returns
+    -------
+    str or tuple
+        ``ends``, or ``(ends, mu, j)``.
+    """
+    if ends not in ENDS:
+        raise ValueError(f"ends: must be one of {ENDS}, got {ends!r}")
+    mu, j = float(mu), float(j)
+    if not (math.isfinite(mu) and math.isfinite(j) and mu >= 0 and j >= 0):
+        raise ValueError(f"tip mass and inertia ratios: must be finite and >= 0, got {mu!r}, {j!r}")
+    if mu == 0 and j == 0:
+        return ends
+    if ends == "free-free":
+        raise ValueError("tip_mass, tip_inertia: modes under tip loads need a held root (ends clamped-free "
+                         "or pinned-free), got ends free-free")
+    return (ends, mu, j)
+
+
 def _check_ends(ends) -> None:
+    if isinstance(ends, tuple) and len(ends) == 3 and tip_loaded(*ends) == ends:
+        return
     if ends not in ENDS:
         raise ValueError(f"ends: must be one of {ENDS}, got {ends!r}")
 
@@ -49,9 +90,61 @@ def _characteristic(ends: str, b: float) -> float:
     return math.sin(b) - math.cos(b) * math.tanh(b)  # tan b = tanh b
 
 
+def _loaded_characteristic(key: tuple, b):
+    """The frequency determinant of a held root and a tip body (module docstring), over cosh b; b may be an array.
+
+    Clamped: 1 + cos cosh + mu b (cos sinh - sin cosh) - j b^3 (cos sinh + sin cosh) + mu j b^4 (1 - cos cosh);
+    pinned: sin cosh - cos sinh + 2 mu b sin sinh + 2 j b^3 cos cosh + mu j b^4 (cos sinh - sin cosh).
+    """
+    ends, mu, j = key
+    b = np.asarray(b, dtype=float)
+    c, s, th, e2 = np.cos(b), np.sin(b), np.tanh(b), np.exp(-2.0 * b)
+    sech = 2.0 * np.exp(-b) / (1.0 + e2)
+    if ends == "clamped-free":
+        return sech + c + mu * b * (c * th - s) - j * b**3 * (c * th + s) + mu * j * b**4 * (sech - c)
+    return s - c * th + 2.0 * mu * b * s * th + 2.0 * j * b**3 * c + mu * j * b**4 * (c * th - s)
+
+
 @lru_cache(maxsize=None)
-def _root(ends: str, k: int) -> float:
-    """k-th (1-based) elastic root b = beta L, bracketed on one half/full period."""
+def _loaded_roots(key: tuple, n: int) -> tuple:
+    """The first ``n`` roots of :func:`_loaded_characteristic`.
+
+    The loaded roots lie between two bounds: the k-th is below the unloaded beam's k-th (the tip body
+    only adds mass) and above its (k-2)-th (it adds two degrees of freedom of mass); the first is above
+    (1/12 + mu/3 + j)^(-1/4) (Dunkerley: the sum of 1/b_k^4 is the trace of the clamped beam's flexibility
+    times the mass, 1/12 + mu/3 + j; a pinned root only lowers the constraint). A scan finer than the root
+    spacing brackets them; the bounds check that none was missed.
+    """
+    ends = key[0]
+    unloaded = [_root(ends, k) for k in range(1, n + 1)]
+    lo = 0.5 * (1.0 / 12.0 + key[1] / 3.0 + key[2]) ** -0.25
+    hi = unloaded[-1] * (1.0 + 1e-12)
+    grid = np.geomspace(lo, 1.0, max(2, int(np.log(1.0 / lo) / 0.005) + 2)) if lo < 1.0 else np.array([lo])
+    grid = np.concatenate([grid, np.arange(grid[-1] + 0.005, hi + 0.005, 0.005)])
+    v = _loaded_characteristic(key, grid)
+    idx = np.flatnonzero(np.sign(v[:-1]) * np.sign(v[1:]) <= 0)
+    roots = []
+    for i in idx:
+        r = _bisect(lambda b: float(_loaded_characteristic(key, b)), float(grid[i]), float(grid[i + 1]))
+        if not roots or r > roots[-1] * (1.0 + 1e-12):
+            roots.append(r)
+    roots = roots[:n]
+    for k, r in enumerate(roots, start=1):
+        below = unloaded[k - 3] if k > 2 else 0.0
+        if not (below * (1.0 - 1e-9) <= r <= unloaded[k - 1] * (1.0 + 1e-9)):
+            roots = []
+            break
+    if len(roots) < n:
+        raise RuntimeError(f"tip-loaded beam {key}: found {len(roots)} of the first {n} roots in their bounds")
+    return tuple(roots)
+
+
+@lru_cache(maxsize=None)
+def _root(ends, k: int) -> float:
+    """k-th (1-based) elastic root b = beta L, bracketed on one half/full period (or for a tip-loaded
+    key, by :func:`_loaded_roots`)."""
+    if isinstance(ends, tuple):
+        return _loaded_roots(ends, 16 * math.ceil(k / 16))[k - 1]
     pi = math.pi
     if ends == "clamped-free":
         lo, hi = (0.5, pi) if k == 1 else ((k - 1) * pi, k * pi)
@@ -89,8 +182,8 @@ def beam_roots(ends: str, n: int) -> np.ndarray:
 
     Parameters
     ----------
-    ends : {"clamped-free", "free-free", "pinned-free"}
-        End conditions at x = 0 and x = L. Rigid-body roots (b = 0) are excluded.
+    ends : {"clamped-free", "free-free", "pinned-free"} or tip-loaded key
+        End conditions at x = 0 and x = L, or :func:`tip_loaded`'s key. Rigid-body roots (b = 0) are excluded.
     n : int
         Number of roots.
 
@@ -104,8 +197,32 @@ def beam_roots(ends: str, n: int) -> np.ndarray:
     return np.array([_root(ends, k) for k in range(1, n + 1)], dtype=float)
 
 
-def _coefficients(ends: str, b: float) -> tuple[float, float, float, float]:
+def _loaded_coefficients(key: tuple, b: float) -> tuple[float, float, float, float]:
+    """:func:`_coefficients` of a tip-loaded key: the root's conditions fix two coefficients, the tip's two
+    rows (moment, shear) are parallel at a root, and the larger one gives the other two."""
+    ends, mu, j = key
+    e1, sb, cb = math.exp(-b), math.sin(b), math.cos(b)
+    if ends == "clamped-free":   # a3 = -(a1 e1 + a2), a4 = a2 - a1 e1; tip values as rows on (a1, a2)
+        w = (1.0 - e1 * (cb + sb), e1 - cb + sb)
+        w1 = (1.0 + e1 * (sb - cb), sb + cb - e1)
+        w2 = (1.0 + e1 * (cb + sb), e1 + cb - sb)
+        w3 = (1.0 + e1 * (cb - sb), -e1 - sb - cb)
+    else:                        # pinned: a3 = 0, a2 = -a1 e1; rows on (a1, a4)
+        w, w1 = (1.0 - e1 * e1, sb), (1.0 + e1 * e1, cb)
+        w2, w3 = (1.0 - e1 * e1, -sb), (1.0 + e1 * e1, -cb)
+    moment = [w2[i] - j * b**3 * w1[i] for i in range(2)]
+    shear = [w3[i] + mu * b * w[i] for i in range(2)]
+    row = moment if math.hypot(*moment) >= math.hypot(*shear) else shear
+    p, q = row[1], -row[0]
+    if ends == "clamped-free":
+        return p, q, -(p * e1 + q), q - p * e1
+    return p, -p * e1, 0.0, q
+
+
+def _coefficients(ends, b: float) -> tuple[float, float, float, float]:
     """Coefficients of ``exp(s-b), exp(-s), cos s, sin s`` in the raw shape."""
+    if isinstance(ends, tuple):
+        return _loaded_coefficients(ends, b)
     e1, e2 = math.exp(-b), math.exp(-2.0 * b)
     sb, cb = math.sin(b), math.cos(b)
     if ends == "clamped-free":  # cosh - cos - sigma (sinh - sin)
@@ -130,12 +247,18 @@ def _raw_shape(ends: str, b: float, xi: np.ndarray):
     return phi, dphi, ddphi
 
 
+@lru_cache(maxsize=None)
+def _leggauss(m: int):
+    """Gauss-Legendre nodes and weights on [-1, 1] (read only)."""
+    return np.polynomial.legendre.leggauss(m)
+
+
 def _unit_rule(sizes) -> tuple[np.ndarray, np.ndarray]:
     """Composite Gauss-Legendre rule on [0, 1], equal segments of given sizes."""
     n_seg = len(sizes)
     xs, ws = [], []
     for j, m in enumerate(sizes):
-        t, w = np.polynomial.legendre.leggauss(m)
+        t, w = _leggauss(m)
         xs.append((j + 0.5 * (t + 1.0)) / n_seg)
         ws.append(0.5 * w / n_seg)
     return np.concatenate(xs), np.concatenate(ws)
@@ -146,6 +269,17 @@ def _auto_sizes(b_max: float, k_max: int) -> list[int]:
     # to ~1e-15; never fewer than 4 * k_max + 40 points in total.
     n_seg = max(math.ceil(b_max / 4.0) + 1, math.ceil((4 * k_max + 40) / _N_PER_SEG))
     return [_N_PER_SEG] * n_seg
+
+
+def _quadrature(cat: list, n_quad) -> tuple[np.ndarray, np.ndarray]:
+    """Unit Gauss-Legendre nodes and weights: ``n_quad`` in total, or enough for the catalogue's modes."""
+    if n_quad is None:
+        sizes = _auto_sizes(max(c[4] for c in cat), max(c[2] for c in cat))
+    else:
+        n_quad = _check_count("n_quad", n_quad, 2)
+        n_seg = math.ceil(n_quad / _N_PER_SEG)
+        sizes = [n_quad // n_seg + (j < n_quad % n_seg) for j in range(n_seg)]
+    return _unit_rule(sizes)
 
 
 @lru_cache(maxsize=None)
@@ -162,8 +296,8 @@ def beam_shape(ends: str, k: int, xi):
 
     Parameters
     ----------
-    ends : {"clamped-free", "free-free", "pinned-free"}
-        End conditions (clamped / pinned end at xi = 0).
+    ends : {"clamped-free", "free-free", "pinned-free"} or tip-loaded key
+        End conditions (clamped / pinned end at xi = 0), or :func:`tip_loaded`'s key.
     k : int
         Elastic mode index, 1-based (rigid modes are not counted).
     xi : array_like
