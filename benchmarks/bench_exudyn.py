@@ -1,6 +1,7 @@
 """Spin-up beam against Exudyn, side by side: ANCF cable (nonlinear) and ObjectFFRFreducedOrder (linear FFRF).
 
     python benchmarks/bench_exudyn.py [--repeats 5] [--full] [--plot docs/img/work_precision.png] [--no-fast]
+    python benchmarks/bench_exudyn.py --process-only      # whole processes only (a user's whole run)
 
 Exudyn is optional (``pip install -e '.[peers]'``); without it this prints a
 note and exits 0.
@@ -36,6 +37,15 @@ the grid of |tip - tip_ref| in metres. "Speed-up at the same accuracy":
 for a tip error level, the cheapest ANCF run meeting it over the cheapest
 symflex run meeting it, against symflex's integrator call and (in
 brackets) its whole ``simulate_scene`` call.
+
+``--process`` (or ``--process-only``, which skips the in-process tables) adds
+a user's whole run: a warm ``symflex run --no-plot -q`` process of each
+spin-up scene (examples/spin_up_beam.yaml, examples/spin_up_beam_fourth_order.yaml;
+median of --repeats after a warm-up run that fills the caches) beside an
+Exudyn process that builds and solves the cheapest ANCF model of the sweep
+at the same tip accuracy (the smallest of LEVELS the symflex run meets), the
+runs alternating, with the ratio and a breakdown of each process
+(benchmarks/process_times.py). Target: Exudyn/symflex >= 2.
 """
 
 import argparse
@@ -258,6 +268,10 @@ def main():
     ap.add_argument("--modes", type=int, nargs="+", default=[4, 3, 2], choices=[2, 3, 4],
                     help="symflex mode counts on the model axis (4: the scene's)")
     ap.add_argument("--no-fourth", action="store_true", help="leave out the fourth-order model variants")
+    ap.add_argument("--process", action="store_true",
+                    help="also the whole-process comparison (warm symflex run vs. Exudyn build + solve)")
+    ap.add_argument("--process-only", action="store_true",
+                    help="only the reference, the ANCF sweep (1 repeat) and the whole-process comparison")
     args = ap.parse_args()
     if not args.no_fast:
         sys.exudynFast = True       # Exudyn's documented switch to its fast module (no range checks)
@@ -279,25 +293,18 @@ def main():
     print(f"reference: rigid-segment model (tests/spinup_reference.py, N = 80 extrapolated with N = 40; "
           f"{t_ref:.1f} s), max |tip| = {np.abs(ref).max():.4f} m")
 
+    if args.process_only:
+        ancf, _ = ancf_sweep(exu, grid, ref, 1, args.full)
+        process_section(ref, ancf, args.repeats, not args.no_fast)
+        return 0
+
     # symflex
     rows, unstiff, t_grid = symflex_runs(args.repeats, tuple(set(args.modes) | {4}), not args.no_fourth)
     assert np.allclose(t_grid, grid)
     sym = [(label, ti, tc, float(np.abs(y - ref).max()), ie) for label, ti, tc, y, ie in rows]
 
     # Exudyn ANCF
-    els = (4, 6, 8, 12, 16) + ((32,) if args.full else ())
-    steps_list = (1000, 1500, 2000, 3000, 4000) + ((8000,) if args.full else ())
-    ancf, how = [], None
-    for ne in els:
-        for steps in steps_list:
-            def make(ne=ne):
-                return ancf_model(exu, ne)
-            how = make()[3]
-            t, tip, status = exudyn_run(exu, make, steps, grid, args.repeats, sparse=ne >= 16)
-            err = float(np.abs(tip - ref).max()) if status == "ok" else float("nan")
-            ancf.append((ne, steps, t, err, status))
-            print(f"  ANCF {ne:3d} elements {steps:5d} steps: {t:7.3f} s, tip error {err:.3g} m {status}",
-                  file=sys.stderr, flush=True)
+    ancf, how = ancf_sweep(exu, grid, ref, args.repeats, args.full)
 
     print()
     print(f"{'model':44s} {'time [ms]':>10s} {'call [ms]':>10s} {'tip err [m]':>12s} {'integr. err [m]':>16s}")
@@ -363,7 +370,54 @@ def main():
     if args.plot:
         plot(args.plot, sym, ancf, floor)
         print(f"wrote {args.plot}")
+    if args.process:
+        process_section(ref, ancf, args.repeats, not args.no_fast)
     return 0
+
+
+def ancf_sweep(exu, grid, ref, repeats, full):
+    """Exudyn ANCF over elements and steps: rows (elements, steps, time, tip error, status), and how the
+    clamp's offsets are evaluated."""
+    els = (4, 6, 8, 12, 16) + ((32,) if full else ())
+    steps_list = (1000, 1500, 2000, 3000, 4000) + ((8000,) if full else ())
+    ancf, how = [], None
+    for ne in els:
+        for steps in steps_list:
+            def make(ne=ne):
+                return ancf_model(exu, ne)
+            how = make()[3]
+            t, tip, status = exudyn_run(exu, make, steps, grid, repeats, sparse=ne >= 16)
+            err = float(np.abs(tip - ref).max()) if status == "ok" else float("nan")
+            ancf.append((ne, steps, t, err, status))
+            print(f"  ANCF {ne:3d} elements {steps:5d} steps: {t:7.3f} s, tip error {err:.3g} m {status}",
+                  file=sys.stderr, flush=True)
+    return ancf, how
+
+
+def process_section(ref, ancf, repeats, fast):
+    """A user's whole run: warm ``symflex run`` processes of the spin-up scenes against Exudyn processes
+    (build + solve) of the cheapest ANCF run of the sweep at the same tip accuracy (process_times.py)."""
+    import process_times as pt
+    from symflex.scene import load_scene
+    print()
+    results = []
+    for scene in (SCENE, SCENE_FOURTH):
+        def choose(err, scene=scene):
+            level = min((lv for lv in LEVELS if err <= lv), default=None)
+            ok = [a for a in ancf if a[4] == "ok" and level is not None and a[3] <= level]
+            if not ok:
+                print(f"{scene.name}: tip error {err:.2e} m; no ANCF run of the sweep reaches "
+                      f"{level if level else 'any level'}: no comparison")
+                return None
+            return min(ok, key=lambda a: a[2])[:2], level
+        r = pt.compare(scene, choose, ref, repeats, fast, say=lambda m: print(m, file=sys.stderr, flush=True))
+        if r is not None:
+            results.append((f"{scene.stem} ({load_scene(scene).simulation.integrator})", r))
+    pt.report(results, repeats)
+    for label, r in results:
+        ratio = r["exudyn_s"] / r["symflex_s"]
+        print(f"target (Exudyn/symflex >= 2 for a warm whole run): {label}: {ratio:.2f}x: "
+              f"{'met' if ratio >= 2 else 'NOT met'}")
 
 
 def plot(path, sym, ancf, floor):

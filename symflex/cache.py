@@ -36,10 +36,21 @@ EXCLUDED = frozenset({
     "animate.py",     # videos of a run (symflex animate)
     "bench.py",       # work-precision reports: builds variant scenes, times the libraries
     "cli.py",         # argument parsing and printing
+    "failure.py",     # words for an integrator failure, partial results
     "fmu.py",         # packs a cached build into an FMU (compiled outside the cache)
+    "frame_map.py",   # bench: one physical initial state mapped between frames
     "latex.py",       # LaTeX of the equations (a document, not the library)
+    "latex_system.py",      # the closed-form system equations' LaTeX
+    "latex_terms.py",       # the per-body equations' LaTeX groups
+    "linear_model.py",      # A, B, C, D from the compiled functions
     "linearize.py",   # natural frequencies from the compiled functions
+    "outdir.py",      # private output directories moved into place
     "plots.py",       # mode shapes and Campbell pictures of symflex modes
+    "progress.py",    # progress bars and lines
+    "ranges.py",      # range warnings on a finished run
+    "symbolic_lagrange.py",  # the closed-form system equations (a document and a check)
+    "symbolic_system.py",    # the closed-form system equations (a document and a check)
+    "units.py",       # units of outputs and states (CSV, plots, summary, FMU)
     "prune.py",       # term selection; the pruned set is in Structure.key() and so in the hash
     "run.py",         # loads libraries, runs simulations, writes results
     "shapes.py",      # drawn bodies: the assembly's kinematic pass, evaluated in Python

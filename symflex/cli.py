@@ -266,7 +266,8 @@ def build_parser() -> argparse.ArgumentParser:
                                         "3 an integration failed or its result is physically impossible; "
                                         "1 anything else.")
     ap.add_argument("--version", action="version", version=f"symflex {__version__}")
-    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                            help="the subcommand (symflex COMMAND --help shows its options)")
 
     def cmd(name, func, help, scene=_SCENE, cache=True, out="out/<scene name>", **kw):
         c = sub.add_parser(name, help=help, parents=[common], **kw)

@@ -12,9 +12,9 @@ them, built from the scene's generated C (no Python or CasADi inside), with the 
 
 Variables, by value reference (the ScalarVariable index is the value reference + 1):
 
-* the scene's outputs (causality output; units by output kind, :data:`OUTPUT_UNITS`);
+* the scene's outputs (causality output; units by output kind, :mod:`symflex.units`);
 * the states ``x.<name>`` (local, start: the consistent initial state) and their derivatives
-  ``der(x.<name>)`` (units from the joint type and body source, :func:`state_units`);
+  ``der(x.<name>)`` (units from the joint type, body source and frame, :func:`symflex.units.state_units`);
 * the scene's inputs (causality input, unit, min and max from the scene; start: the default, or an
   expression default's value at t = 0: inside the FMU the input replaces its default);
 * every entry of the parameter vector ``p.<name>`` (parameters, fixed), and ``rk_max_step``.
@@ -44,10 +44,10 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from . import __version__, expr as ex
+from . import __version__, expr as ex, units
 from .codegen import CFLAGS, BuildError, _env, write_atomic
 from .scene import Scene
-from .system import joints, name_prefix
+from .units import DIMENSIONLESS
 
 log = logging.getLogger(__name__)
 
@@ -60,26 +60,8 @@ BASE_UNITS = {
     "kg.m/s": {"kg": 1, "m": 1, "s": -1}, "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
 }
 _BASE_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-_RATE = {"m": "m/s", "m/s": "m/s2", "rad": "rad/s", "rad/s": "rad/s2"}
-
-#: The unit of each output kind (docs/scenes.md, outputs). The scene's outputs carry no unit of
-#: their own; "modal" and "joint" are resolved per body (its modal unit, its joint's type).
-OUTPUT_UNITS = {
-    "energy": "J", "kinetic_energy": "J", "strain_energy": "J", "angular_velocity": "rad/s",
-    "linear_momentum": "kg.m/s", "angular_momentum": "kg.m2/s", "deflection": "m", "position": "m",
-    "elongation": "m", "chord_deflection": "m", "reaction_force": "N", "reaction_torque": "N.m",
-    "constraint_drift": "m", "constraint_residual": "kg.m2/s", "quaternion_drift": None,
-    "modal": "modal", "joint_coordinate": "joint", "joint_rate": "joint", "joint_reaction": "joint",
-}
-JOINT_KINDS = ("joint_coordinate", "joint_rate", "joint_reaction")
-_JOINT = {   # joint type -> (coordinate, rate, reaction) units
-    "revolute": ("rad", "rad/s", "N.m"), "prismatic": ("m", "m/s", "N"),
-}
-_ROOT_STATES = {   # the state keys of joints with several coordinates -> unit
-    "R_x": "m", "R_y": "m", "R_z": "m", "theta": "rad", "v_x": "m/s", "v_y": "m/s", "v_z": "m/s",
-    "omega_x": "rad/s", "omega_y": "rad/s", "omega_z": "rad/s",
-    "omega_rel_x": "rad/s", "omega_rel_y": "rad/s", "omega_rel_z": "rad/s",
-}
+_DIMENSIONLESS = (None, DIMENSIONLESS)
+OUTPUT_UNITS = units.OUTPUT_UNITS    # the unit of each output kind: symflex.units
 
 
 def _platform() -> str:
@@ -106,43 +88,16 @@ def fmi_unit(text: str) -> str | None:
     return norm if norm in BASE_UNITS else text
 
 
-def _modal_unit(body) -> str | None:
-    """Modal coordinates of the beam, lumped and FE sources are lengths (modes scaled to the body's
-    mass); in free_modes (unit modal mass) and tisserand (rotation fields) frames they are not."""
-    return "m" if body.source_type != "rigid" and body.frame not in ("free_modes", "tisserand") else None
-
-
 def state_units(scene: Scene, layout) -> list:
-    """The unit of each state (FMI unit names; None: dimensionless, e.g. quaternions, or mixed)."""
-    js = joints(scene)
-    units = {}
-    for b in scene.bodies:
-        pre, j = name_prefix(scene, b.name), js[b.name]
-        if j.type in _JOINT:
-            units[pre + "q"], units[pre + "u"] = _JOINT[j.type][:2]
-        units.update({pre + k: v for k, v in _ROOT_STATES.items()})
-        mu = _modal_unit(b)
-        rate = _RATE.get(mu) if mu else None
-        for i in range(1, len(layout.x) + 1):
-            units[f"{pre}eta_{i}"], units[f"{pre}etadot_{i}"] = mu, rate
-    return [units.get(nm) for nm in layout.x]
+    """The unit of each state as an FMI unit name (None: dimensionless, e.g. quaternions, or mixed);
+    from :func:`symflex.units.state_units`."""
+    return [None if u in _DIMENSIONLESS else fmi_unit(u) for u in units.state_units(scene, layout)]
 
 
 def output_units(scene: Scene) -> list:
-    """The unit of each output, from its kind (:data:`OUTPUT_UNITS`), body and joint."""
-    js = joints(scene)
-    by = {b.name: b for b in scene.bodies}
-    out = []
-    for o in scene.outputs:
-        unit = getattr(o, "unit", None) or OUTPUT_UNITS.get(o.kind)
-        body = by.get(o.body) or scene.bodies[0]
-        if unit == "modal":
-            unit = _modal_unit(body)
-        elif unit == "joint":
-            jt = js[body.name].type
-            unit = _JOINT[jt][JOINT_KINDS.index(o.kind)] if jt in _JOINT else None
-        out.append(fmi_unit(unit) if unit else None)
-    return out
+    """The unit of each output as an FMI unit name (None: dimensionless or mixed); from
+    :func:`symflex.units.output_units`."""
+    return [None if u in _DIMENSIONLESS else fmi_unit(u) for u in units.output_units(scene)]
 
 
 def _unit_definitions(names) -> list:
@@ -203,6 +158,7 @@ def model_description(name: str, scene: Scene, layout, p, x0, h_max: float, guid
     ny, nx, nu = len(layout.y), len(layout.x), len(layout.u)
     vr_x, vr_dx, vr_u = ny, ny + nx, ny + 2 * nx
     yu, xu = output_units(scene), state_units(scene, layout)
+    u_x = units.state_units(scene, layout)
     ins = _inputs(scene, layout, u0)
     var = []
 
@@ -215,7 +171,7 @@ def model_description(name: str, scene: Scene, layout, p, x0, h_max: float, guid
     for i, nm in enumerate(layout.x):
         add(f"x.{nm}", "local", "continuous", "exact", x0[i], "state (initial value)", xu[i])
     for i, nm in enumerate(layout.x):
-        add(f"der(x.{nm})", "local", "continuous", unit=_RATE.get(xu[i]) if xu[i] else None,
+        add(f"der(x.{nm})", "local", "continuous", unit=fmi_unit(units.rate_unit(u_x[i])),
             derivative=vr_x + i + 1)
     for e in ins:
         bound = {k: _num(e[k]) if e[k] is not None and math.isfinite(e[k]) else None for k in ("min", "max")}

@@ -7,12 +7,19 @@ masses, quadrature rules and consistent finite-element mass matrices.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from .bodies.base import ModalBody, symmetrize
+
+
+def _issparse(a) -> bool:
+    """Whether ``a`` is a scipy sparse matrix (without importing scipy: a cached run never needs it)."""
+    sp = sys.modules.get("scipy.sparse")
+    return sp is not None and sp.issparse(a)
+
 
 # Levi-Civita symbol, eps[a, b, c]
 EPS = np.zeros((3, 3, 3))
@@ -94,7 +101,7 @@ def _bilinear_inertia(D: np.ndarray) -> np.ndarray:
 
 def _apply_mass(Ms, F: np.ndarray) -> np.ndarray:
     """The mass form applied along the node axis (-2) of F[..., N, 3]."""
-    if not sp.issparse(Ms):
+    if not _issparse(Ms):
         return np.einsum("pq,...qb->...pb", Ms, F)
     flat = F.reshape((-1,) + F.shape[-2:])
     return np.stack([Ms @ f for f in flat]).reshape(F.shape)
@@ -136,7 +143,7 @@ def compute_invariants(body: ModalBody) -> Invariants:
     body.check()
     N, n = body.n_nodes, body.n_modes
     Ms = body.mass_form
-    Ms = Ms.tocsr() if sp.issparse(Ms) else np.asarray(Ms, dtype=float)
+    Ms = Ms.tocsr() if _issparse(Ms) else np.asarray(Ms, dtype=float)
     r = np.asarray(body.nodes, dtype=float)
     psi = np.asarray(body.modes, dtype=float).transpose(1, 0, 2).reshape(N, 3 * n)  # (N, 3n)
     ones = np.ones(N)
@@ -161,7 +168,7 @@ def compute_invariants(body: ModalBody) -> Invariants:
     S2 = None
     if body.second_order is not None:
         psi2 = np.asarray(body.second_order, dtype=float)                  # (n, n, N, 3)
-        Mp2 = np.einsum("pq,ijqb->ijpb", Ms, psi2) if not sp.issparse(Ms) else \
+        Mp2 = np.einsum("pq,ijqb->ijpb", Ms, psi2) if not _issparse(Ms) else \
             np.stack([np.stack([Ms @ psi2[i, j] for j in range(n)]) for i in range(n)])
         S2 = 0.5 * Mp2.sum(axis=2)                                          # 1/2 int psi2 dm
         C2 = np.einsum("pa,ijpb->ijab", r, Mp2)                            # int r_a psi2_ijb dm

@@ -11,7 +11,10 @@
 ``build`` skips derivation, generation and compilation when a library with
 the same content hash exists in the cache: the hash covers everything that
 shapes the code (structure, motion, loads, outputs, templates, versions) but
-not the numbers, which travel in the parameter vector.
+not the numbers, which travel in the parameter vector. ``prepare`` keeps each
+body's numeric stage (the body, its frame's basis, its invariants) in the same
+cache directory, keyed by the body's parsed spec and the code
+(:mod:`symflex.stage_cache`): an unchanged body is loaded, not recomputed.
 """
 
 from __future__ import annotations
@@ -27,10 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .bodies import build_body
 from .bodies.base import ModalBody
-from .frames import transform_body
-from .invariants import Invariants, compute_invariants
+from .body_stage import body_stage, stage_directory
+from .invariants import Invariants
 from .layout import Structure, numeric_entries, zero_pattern
 from .manifest import Manifest
 from .scene import Scene
@@ -48,6 +50,7 @@ class Prepared:
     digest: str
     timings: dict = field(default_factory=dict)
     body_effects: dict = field(default_factory=dict)   # body name -> EffectReport (symflex.effects)
+    stage_cache: dict = field(default_factory=dict)    # body name -> hit | miss | off | uncached (stage_cache.cached)
 
     @property
     def model_name(self) -> str:
@@ -88,23 +91,14 @@ def cache_root() -> Path:
     return Path(base) / "symflex"
 
 
-def _check_planar(body: ModalBody, scene: Scene) -> None:
-    scale = max(np.abs(body.nodes).max(), 1e-300)
-    if np.abs(body.nodes[:, 2]).max() > 1e-12 * scale:
-        raise SceneError("planar: true needs a body in the xy plane (all nodes at z = 0)")
-    if body.n_modes and np.abs(body.modes[:, :, 2]).max() > 1e-12 * max(np.abs(body.modes).max(), 1e-300):
-        raise SceneError("planar: true needs in-plane modes; this body has out-of-plane (z) mode components "
-                         "(for a beam, use planes: [y])")
-
-
-def content_digest(scene: Scene, structures, opt_level: str | None = None) -> str:
+def content_digest(scene: Scene, structures, opt_level: str | None = None, code: str | None = None) -> str:
     """Hash of everything that shapes the generated code."""
     import casadi as ca
 
     from .cache import code_digest
     from .codegen import template_digest
     from .system import joints, points_needed
-    code = code_digest()   # every code-shaping module and template (symflex.cache)
+    code = code or code_digest()   # every code-shaping module and template (symflex.cache)
     key = {
         "symflex": __version__, "casadi": ca.__version__, "templates": template_digest(), "code": code,
         "structure": [st.key() for st in structures], "joints": repr(joints(scene)), "motion": repr(scene.motion),
@@ -114,6 +108,7 @@ def content_digest(scene: Scene, structures, opt_level: str | None = None) -> st
         "points": repr(points_needed(scene)), "planar": scene.planar,
         "opt": opt_level or scene.opt_level, "name": scene.name, "jacobian": scene.jacobian,
         "loops": repr(scene.loops), "assembly": scene.assembly,
+        "inputs": repr([(i.name, i.default) for i in scene.inputs]),   # defaults are compiled (input_default)
     }
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
@@ -130,41 +125,17 @@ class BodyPart:
     damping: np.ndarray | None
 
 
-def _basis(body: ModalBody, frame: str, axes, path: str):
-    try:
-        body_t, caxes = transform_body(body, frame, axes)
-        inv = compute_invariants(body_t)
-    except ValueError as e:
-        raise SceneError(f"{path}.frame: {frame}: {e}") from None
-    if frame == "tisserand" and not caxes:
-        raise SceneError(f"{path}.frame: tisserand needs a body with rotational inertia in its nodes")
-    return body_t, caxes, inv
-
-
-def _prepare_body(scene: Scene, index: int):
+def _prepare_body(scene: Scene, index: int, stages=None, code: str | None = None):
     """One body's numeric stage with its effect decisions applied to the body and its invariants.
-    Returns (part, effect report)."""
-    from . import effects as fx
+    Returns (part, effect report, stage cache status)."""
     from .effect_rules import resolve
     spec = scene.bodies[index]
-    path = f"bodies[{index}]"
-    body = build_body(spec, path)
-    if scene.planar:
-        _check_planar(body, scene)
-    axes = (2,) if scene.planar else (0, 1, 2)
-    if spec.frame != "attached" and spec.joint is not None and spec.joint.type != "free" \
-            and "root" not in body.points:
-        raise SceneError(f"{path}.frame: a body on a {spec.joint.type} joint in frame {spec.frame} hangs on its "
-                         f"joint by its material point 'root' (the frame's origin is elsewhere), and this "
-                         f"{spec.source_type} body has none: use frame: attached, or a beam (its root is x = 0)")
-    body_t, caxes, inv = _basis(body, spec.frame, axes, path)
-    inv_lin = compute_invariants(body_t.without_stiffening()) if inv.second_order else inv
+    body, body_t, caxes, inv, inv_lin, status = body_stage(scene, index, stages, code=code)
     report = resolve(scene, spec, body, inv, inv_lin)
     if report.dropped_modes:
-        keep = [i for i in range(body.n_modes) if i not in report.dropped_modes]
-        body_t, caxes, inv = _basis(fx.select_modes(body, keep), spec.frame, axes, path)
+        keep = tuple(i for i in range(body.n_modes) if i not in report.dropped_modes)
+        _, body_t, caxes, inv, inv_lin, _ = body_stage(scene, index, stages, keep, body, code)
     if inv.second_order:
-        inv_lin = compute_invariants(body_t.without_stiffening())
         if report.off("geometric_stiffening"):
             body_t, inv = body_t.without_stiffening(), inv_lin
         elif report.off("inertia_variation"):       # J2 holds the geometric part only
@@ -173,7 +144,7 @@ def _prepare_body(scene: Scene, index: int):
             inv = replace(inv, J2=inv_lin.J2, J2g=inv.J2 - inv_lin.J2)
     structure = Structure(inv.n_modes, spec.frame, scene.planar, zero_pattern(inv), tuple(caxes),
                           inv.second_order, drop=report.equation_drop, fourth_order=inv.fourth_order)
-    return BodyPart(spec, body_t, inv, structure, numeric_entries(inv), _damping(spec, inv)), report
+    return BodyPart(spec, body_t, inv, structure, numeric_entries(inv), _damping(spec, inv)), report, status
 
 
 def _damping(spec, inv):
@@ -188,24 +159,34 @@ def _damping(spec, inv):
     return damping
 
 
-def prepare(scene: Scene) -> Prepared:
+def prepare(scene: Scene, cache: Path | None | bool = None, progress=None) -> Prepared:
     """Build the bodies, change to each frame's basis, decide the effects, compute invariants and
     structures; the model is built from the effective scene (dropped forcing effects and modes
-    taken out)."""
+    taken out). ``effects: auto`` on jointed bodies first runs the scene with its flexible bodies
+    made rigid (symflex.effects_motion; its build goes into ``cache``, its steps to ``progress``).
+    Each body's numeric stage is kept in ``cache``'s ``body-stages/`` (:func:`stage_directory`; None:
+    :func:`cache_root`; False: every stage computed, none stored)."""
+    from .cache import code_digest
     from .checks import check_expressions
     from .effects import effective_scene
+    from .effects_motion import with_jointed_motion
     tic = time.perf_counter()
     check_expressions(scene)
-    done = [_prepare_body(scene, i) for i in range(len(scene.bodies))]
-    reports = [rep for _, rep in done]
-    n_src = [pt.invariants.n_modes + len(rep.dropped_modes) - len(pt.structure.constraint_axes) for pt, rep in done]
+    scene = with_jointed_motion(scene, cache, progress)
+    tic_b, stages, code = time.perf_counter(), stage_directory(cache), code_digest()   # (read once)
+    done = [_prepare_body(scene, i, stages, code) for i in range(len(scene.bodies))]
+    body_s = time.perf_counter() - tic_b
+    reports = [rep for _, rep, _ in done]
+    n_src = [pt.invariants.n_modes + len(rep.dropped_modes) - len(pt.structure.constraint_axes)
+             for pt, rep, _ in done]
     scene = effective_scene(scene, reports, n_src)
     parts = tuple(replace(pt, spec=b, damping=pt.damping if b.damped else None)
-                  for (pt, _), b in zip(done, scene.bodies))
+                  for (pt, _, _), b in zip(done, scene.bodies))
     _check_tree(scene, parts)
-    digest = content_digest(scene, [pt.structure for pt in parts])
-    return Prepared(scene, parts, digest, {"prepare_s": time.perf_counter() - tic},
-                    {b.name: rep for b, rep in zip(scene.bodies, reports)})
+    digest = content_digest(scene, [pt.structure for pt in parts], code=code)
+    return Prepared(scene, parts, digest, {"prepare_s": time.perf_counter() - tic, "prepare_bodies_s": body_s},
+                    {b.name: rep for b, rep in zip(scene.bodies, reports)},
+                    {b.name: st for b, (_, _, st) in zip(scene.bodies, done)})
 
 
 def _check_tree(scene: Scene, parts) -> None:

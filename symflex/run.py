@@ -102,11 +102,15 @@ def _run_scene(scene: Scene, stage, cache, progress, plot: bool) -> RunResult:
     for line in describe_bodies(prep):
         say(line)
     b = build(prep, cache, say)
-    say(f"integrating {scene.simulation.t_end:g} s with {scene.simulation.integrator}")
+    # progress: before and after (the integration runs in compiled loops; reporting inside them would
+    # put Python, or a re-initialised integrator per chunk, into the loop)
+    sim = scene.simulation
+    say(f"integrating 0 .. {sim.t_end:g} s with {sim.integrator} ({sim.n_output} output times)")
     try:
         res = simulate_scene(prep, b)
     except SimulationError as e:
         raise _failed(stage, prep, e) from None
+    say(f"integrated t = {float(res.t[-1]):g} s of {sim.t_end:g} s in {res.stats.get('wall_time_s', 0.0):.3g} s")
     warnings, impossible = check_ranges(prep, res)
     if impossible is not None:
         k = int(np.searchsorted(res.t, impossible[1]))     # the output times before the impossible one
@@ -115,6 +119,7 @@ def _run_scene(scene: Scene, stage, cache, progress, plot: bool) -> RunResult:
     for w in warnings:
         log.warning("%s", w)
         say(f"warning: {w}")
+    units = result_units(prep, res.layout.y)
     counts = json.loads(json.dumps(b.manifest.counts, default=dict))   # plain dicts (the manifest's are frozen)
     summary = {
         "scene": scene.name, "status": "ok", "warnings": warnings, "bodies": body_summaries(prep, counts),
@@ -124,14 +129,14 @@ def _run_scene(scene: Scene, stage, cache, progress, plot: bool) -> RunResult:
         "integrator": res.stats, "counts": counts.get("total", counts),
         "effects": effects_summary(prep),
         "inputs": {i.name: dict(i.to_dict(), default=i.default_text) for i in scene.inputs},
-        "outputs": {nm: {"final": float(res.y[-1, i]), "min": float(res.y[:, i].min()), "max": float(res.y[:, i].max())}
-                    for i, nm in enumerate(res.layout.y)},
+        "outputs": {nm: {"final": float(res.y[-1, i]), "min": float(res.y[:, i].min()), "max": float(res.y[:, i].max()),
+                         "unit": unit} for i, (nm, unit) in enumerate(zip(res.layout.y, units))},
     }
     files = {}
     if stage is not None:
-        stage.write("results.csv", results_csv(res))
+        stage.write("results.csv", results_csv(res, units))
         if plot:
-            plot_outputs(res, stage.path("outputs.png"), title=scene.name)
+            plot_outputs(res, stage.path("outputs.png"), title=scene.name, units=units)
         summary["timings_s"]["total_s"] = time.perf_counter() - tic
         stage.write("summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
         done = stage.publish()
@@ -154,7 +159,7 @@ def _failed(stage, prep: Prepared, err: SimulationError) -> SimulationError:
                            "partial_rows": 0 if part is None else len(part.t)}}
     if stage is not None:
         if part is not None and len(part.t):
-            stage.write("results.partial.csv", results_csv(part))
+            stage.write("results.partial.csv", results_csv(part, result_units(prep, part.layout.y)))
         stage.write("summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
         done = stage.publish()
         if "results.partial.csv" in done:
@@ -185,19 +190,34 @@ def effects_summary(prep: Prepared) -> dict:
     return {"mode": prep.scene.effects.mode, "bodies": {k: v.to_dict() for k, v in prep.body_effects.items()}}
 
 
-def results_csv(res: SimulationResult) -> str:
+def result_units(prep: Prepared, names) -> list:
+    """The unit of each output in ``names`` (symflex.units; ``"1"``: dimensionless)."""
+    from .units import output_units
+    by = dict(zip((o.name for o in prep.scene.outputs),
+                  output_units(prep.scene, {pt.spec.name: pt.structure for pt in prep.parts})))
+    return [by.get(nm) for nm in names]
+
+
+def results_csv(res: SimulationResult, units=None) -> str:
+    """The CSV of a result: a header ``t [s], <output> [<unit>], ...`` (symflex.units; docs/scenes.md,
+    outputs), then one row per output time with every digit of each float."""
+    from .units import label
+    units = list(units) if units is not None else [None] * len(res.layout.y)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["t", *res.layout.y])
+    w.writerow([label("t", "s"), *(label(nm, u) for nm, u in zip(res.layout.y, units))])
     for i, t in enumerate(res.t):
         w.writerow([repr(float(t)), *(repr(float(v)) for v in res.y[i])])
     return buf.getvalue()
 
 
-def plot_outputs(res: SimulationResult, path: Path, title: str = "") -> None:
+def plot_outputs(res: SimulationResult, path: Path, title: str = "", units=None) -> None:
+    """One panel per output against t, each axis labelled ``name [unit]``, without offset notation."""
     # a Figure on the Agg canvas, without pyplot (whose import is a good part of a cached run's time)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from .units import label
+    units = list(units) if units is not None else [None] * len(res.layout.y)
     names = res.layout.y or ("(no outputs)",)
     fig = Figure(figsize=(7, 1.8 * len(names) + 0.6))
     FigureCanvasAgg(fig)
@@ -205,7 +225,8 @@ def plot_outputs(res: SimulationResult, path: Path, title: str = "") -> None:
     for i, nm in enumerate(res.layout.y):
         ax = axes[i, 0]
         ax.plot(res.t, res.y[:, i], lw=1)
-        ax.set_ylabel(nm, fontsize=8)
+        ax.set_ylabel(label(nm, units[i]), fontsize=8)
+        ax.ticklabel_format(axis="both", useOffset=False)     # no "1e-7+1.137836e1" offsets
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(title)

@@ -35,6 +35,7 @@ class Reader:
         self.data = data
         self.path = path
         self.used: set[str] = set()
+        self.known: set[str] = set()     # valid keys that may not have been read (declare)
         self.children: list[Reader] = []
 
     def _p(self, key: str) -> str:
@@ -43,10 +44,23 @@ class Reader:
     def has(self, key: str) -> bool:
         return key in self.data
 
+    def declare(self, keys: Iterable[str]) -> None:
+        """Name ``keys`` as valid here even if the parser returns before reading them: :meth:`finish`
+        lists them among the expected keys (a key given but not read stays an error)."""
+        self.known.update(keys)
+
     def raw(self, key: str, default: Any = ..., required: bool = False) -> Any:
         self.used.add(key)
         if key not in self.data or self.data[key] is None and default is not ...:
             if required or default is ...:
+                import difflib
+                # a required key misspelt: name the typo rather than the missing key (only where the
+                # valid keys are declared: elsewhere a close key may be valid but not read yet)
+                typo = difflib.get_close_matches(key, [str(k) for k in self.data if k not in self.known], n=1) \
+                    if self.known else []
+                if typo:
+                    raise SceneError(f"{self._p(typo[0])}: unknown key {typo[0]!r}; did you mean {key!r}? "
+                                     f"({key} is required)")
                 raise SceneError(f"{self._p(key)}: missing (required)")
             return default
         return self.data[key]
@@ -181,9 +195,14 @@ class Reader:
 
     def finish(self) -> None:
         """Raise on keys nobody read (typos), recursively."""
-        extra = sorted(set(map(str, self.data)) - self.used)
+        extra = sorted(set(map(str, self.data)) - self.used)     # a declared key given but not read is still an error
+        valid = self.used | self.known
         if extra:
-            raise SceneError(f"{self._p(extra[0])}: unknown key; expected one of {', '.join(sorted(self.used)) or '(none)'}")
+            import difflib
+            close = difflib.get_close_matches(extra[0], sorted(valid), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ";"
+            raise SceneError(f"{self._p(extra[0])}: unknown key {extra[0]!r}{hint} expected one of "
+                             f"{', '.join(sorted(valid)) or '(none)'}")
         for c in self.children:
             c.finish()
 

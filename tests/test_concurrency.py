@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from symflex.units import strip_unit
+
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = (ROOT / "examples" / "two_mass.yaml").read_text().replace("t_end: 10.0", "t_end: 1.0")
 BUILD_FILES = {"Makefile", "manifest.json"}
@@ -76,8 +78,9 @@ def test_concurrent_runs_into_one_out(tmp_path):
         summary = json.loads((out / "summary.json").read_text())
         with open(out / "results.csv") as fh:
             header = next(csv.reader(fh))
-        assert sorted(header) == sorted(columns[summary["scene"]])   # the files are one run's, not a mix
-        assert sorted(summary["outputs"]) == sorted(header[1:])
+        names = [strip_unit(h) for h in header]                        # "stretch [m]" -> "stretch"
+        assert sorted(names) == sorted(columns[summary["scene"]])   # the files are one run's, not a mix
+        assert sorted(summary["outputs"]) == sorted(names[1:])
         assert _temporaries(out) == []
         assert sorted(p.name for p in out.iterdir()) == [".symflex.lock", "results.csv", "summary.json"]
 

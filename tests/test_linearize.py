@@ -223,7 +223,7 @@ def test_to_control_without_python_control_says_what_to_install(arm, monkeypatch
 
 @pytest.mark.parametrize("value", ["-1", "nan", "inf"])
 def test_a_bad_time_is_refused_before_the_build(value, tmp_path, capsys):
-    assert main(["linearize", str(SPIN), "--out", str(tmp_path), "--time", value, "-q"]) == 1
+    assert main(["linearize", str(SPIN), "--out", str(tmp_path), "--time", value, "-q"]) == 2   # bad command line
     err = capsys.readouterr().err
     assert "--time must be a finite time >= 0 s" in err and value.replace("-1", "-1.0") in err
     assert not (tmp_path / "linear.npz").exists()

@@ -92,9 +92,10 @@ def test_campbell_csv_is_the_rotating_cantilever(campbell_cli):
 def test_modes_csv_is_the_linearization_at_the_scenes_speed(campbell_cli):
     """modes.csv at the scene's own lambda = 6 (analysis.time 1 s): frequencies in Hz, no damping."""
     head, tab = read_csv(campbell_cli / "modes.csv")
-    assert head == ["mode", "frequency_hz", "damping_ratio"]
+    assert head == ["mode", "frequency_hz", "damping_ratio", "omega_bar"]     # frequency_scale 1 s
     np.testing.assert_array_equal(tab[:, 0], [1, 2, 3])
     np.testing.assert_allclose(2 * np.pi * tab[:, 1], PUBLISHED[6.0], rtol=1e-3)
+    np.testing.assert_allclose(tab[:, 3], PUBLISHED[6.0], rtol=1e-3)
     assert np.abs(tab[:, 2]).max() < 1e-8
     assert (campbell_cli / "campbell.png").stat().st_size > 0
 

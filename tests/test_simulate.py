@@ -55,7 +55,7 @@ def test_rk_blow_up_is_reported():
 def test_run_writes_csv_summary_and_plot(tmp_path, capsys):
     assert main(["run", str(ROOT / "examples" / "two_mass.yaml"), "--out", str(tmp_path), "-q"]) == 0
     rows = list(csv.reader((tmp_path / "results.csv").open()))
-    assert rows[0] == ["t", "stretch", "omega_z", "energy", "angular_momentum_z"]
+    assert rows[0] == ["t [s]", "stretch [m]", "omega_z [rad/s]", "energy [J]", "angular_momentum_z [kg m^2/s]"]
     assert len(rows) == 1 + 1001 and float(rows[-1][0]) == pytest.approx(10.0)
     s = json.loads((tmp_path / "summary.json").read_text())
     for k in ("nsteps", "nfevals", "netfails", "wall_time_s"):

@@ -117,6 +117,7 @@ def parse_source(kind: str, s: Reader, directory: Path) -> dict:
         If the module read a key it does not declare in ``SCENE_KEYS``.
     """
     module = source_module(kind)
+    s.declare(module.SCENE_KEYS)      # an unknown key's message lists them all, read or not
     source = module.parse_scene_source(s, directory)
     undeclared = sorted(map(str, s.used - set(module.SCENE_KEYS)))
     if undeclared:
