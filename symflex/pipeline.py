@@ -166,6 +166,12 @@ def prepare(scene: Scene, cache: Path | None | bool = None, progress=None) -> Pr
     made rigid (symflex.effects_motion; its build goes into ``cache``, its steps to ``progress``).
     Each body's numeric stage is kept in ``cache``'s ``body-stages/`` (:func:`stage_directory`; None:
     :func:`cache_root`; False: every stage computed, none stored)."""
+    from .stage_cache import deferred
+    with deferred():       # the body stages are stored only for a scene that passes every check
+        return _prepare(scene, cache, progress)
+
+
+def _prepare(scene: Scene, cache, progress) -> Prepared:
     from .cache import code_digest
     from .checks import check_expressions
     from .effects import effective_scene

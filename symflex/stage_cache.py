@@ -30,6 +30,7 @@ never wrongly shared.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import io
@@ -37,6 +38,7 @@ import json
 import logging
 import re
 import sys
+import threading
 import time
 from pathlib import Path, PurePath
 
@@ -307,8 +309,6 @@ def store(directory: Path, label: str, key: str, value, about: dict | None = Non
     Returns the ``.json`` path, or None if the value cannot be stored (:class:`Unkeyable`) or the
     directory is not writable (logged; the run goes on uncached).
     """
-    from .cache import clean_stale_temporaries
-    from .codegen import write_atomic
     enc = _Encoder(_classes())
     try:
         desc = enc(value)
@@ -322,6 +322,16 @@ def store(directory: Path, label: str, key: str, value, about: dict | None = Non
             "npz": {"file": stem.with_suffix(".npz").name, "size": len(data),
                     "sha256": hashlib.sha256(data).hexdigest()},
             "arrays": layout, "value": desc}
+    pending = getattr(_LOCAL, "pending", None)
+    if pending is not None:          # inside deferred(): written when the scene has passed every check
+        pending.append((directory, stem, data, meta))
+        return stem.with_suffix(".json")
+    return _write(directory, stem, data, meta)
+
+
+def _write(directory, stem: Path, data: bytes, meta: dict) -> Path | None:
+    from .cache import clean_stale_temporaries
+    from .codegen import write_atomic
     try:
         Path(directory).mkdir(parents=True, exist_ok=True)
         clean_stale_temporaries(directory)
@@ -331,6 +341,29 @@ def store(directory: Path, label: str, key: str, value, about: dict | None = Non
         log.warning("body stage cache %s: cannot write (%s): not cached", stem.name, e)
         return None
     return stem.with_suffix(".json")
+
+
+_LOCAL = threading.local()
+
+
+@contextlib.contextmanager
+def deferred():
+    """Entries stored inside the block are written only if it ends without an exception (a scene
+    refused after its bodies were computed leaves nothing in the cache); nested blocks hand their
+    entries to the outer one."""
+    outer = getattr(_LOCAL, "pending", None)
+    _LOCAL.pending = []
+    try:
+        yield
+    except BaseException:
+        _LOCAL.pending = outer
+        raise
+    mine, _LOCAL.pending = _LOCAL.pending, outer
+    if outer is not None:
+        outer.extend(mine)
+        return
+    for args in mine:
+        _write(*args)
 
 
 def cached(directory, stage: str, label: str, inputs: dict, compute, about: dict | None = None,
