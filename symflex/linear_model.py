@@ -160,45 +160,14 @@ def output_matrices(model, manifest, t, x, p, u) -> tuple:
 
 # -- units ---------------------------------------------------------------------------------------
 
-_OUTPUT_UNITS = {"energy": "J", "kinetic_energy": "J", "strain_energy": "J", "angular_velocity": "rad/s",
-                 "linear_momentum": "kg m/s", "angular_momentum": "kg m^2/s", "deflection": "m", "position": "m",
-                 "elongation": "m", "chord_deflection": "m", "reaction_force": "N", "reaction_torque": "N m"}
-_STATE_UNITS = {"R_x": "m", "R_y": "m", "R_z": "m", "theta": "rad", "v_x": "m/s", "v_y": "m/s", "v_z": "m/s",
-                "omega_x": "rad/s", "omega_y": "rad/s", "omega_z": "rad/s"}
-
-
 def units(scene, layout) -> tuple:
-    """(state, input, output) units where the scene fixes them; ``""`` where not (modal amplitudes,
-    quaternions, dimensionless or mixed outputs)."""
-    from .system import joints, name_prefix
-    js = joints(scene)
-    by_prefix = {name_prefix(scene, b.name): js[b.name] for b in scene.bodies}
-
-    def state(nm):
-        pre, _, own = nm.rpartition(".")
-        pre = pre + "." if pre else ""
-        j = by_prefix.get(pre)
-        if own in ("q", "u") and j is not None and j.type in ("revolute", "prismatic"):
-            return {("q", "revolute"): "rad", ("u", "revolute"): "rad/s", ("q", "prismatic"): "m",
-                    ("u", "prismatic"): "m/s"}[(own, j.type)]
-        if own.startswith("omega_"):
-            return "rad/s"
-        return _STATE_UNITS.get(own, "")
-
-    outs = {o.name: o for o in scene.outputs}
-
-    def output(nm):
-        o = outs.get(nm)
-        if o is None:
-            return ""
-        if o.kind in ("joint_coordinate", "joint_rate"):
-            j = js.get(o.body)
-            kind = j.type if j is not None else ""
-            return {("joint_coordinate", "revolute"): "rad", ("joint_rate", "revolute"): "rad/s",
-                    ("joint_coordinate", "prismatic"): "m", ("joint_rate", "prismatic"): "m/s"}.get((o.kind, kind), "")
-        return _OUTPUT_UNITS.get(o.kind, "")
+    """(state, input, output) units (:mod:`symflex.units`); ``""`` where none is fixed (quaternions,
+    modal amplitudes of some frames, outputs of no single unit)."""
+    from .units import output_units, state_units
+    outs = dict(zip((o.name for o in scene.outputs), output_units(scene)))
     u_units = tuple(str(e.get("unit") or "") for e in layout.u_entries)
-    return tuple(state(n) for n in layout.x), u_units, tuple(output(n) for n in layout.y)
+    return (tuple(u or "" for u in state_units(scene, layout)), u_units,
+            tuple(outs.get(nm) or "" for nm in layout.y))
 
 
 # -- the operating point and the model -----------------------------------------------------------
