@@ -59,8 +59,9 @@ _SHORT_PATH = re.compile(r"^(\w+)\.(\w+)$")
 def body_value(scene: Scene, name: str) -> tuple[int, str, str] | None:
     """Where a swept body value lives: (body index, source key, value key), or None for a scene parameter.
 
-    ``bodies[i].<source>.<key>`` (the key path of the scene file, e.g. ``bodies[0].beam.E``) or the short
-    form ``<body name>.<key>`` (e.g. ``beam.E``, ``link1.rho``) for a key of that body's source block.
+    ``bodies[i].<source>.<key>`` (the key path of the scene file, e.g. ``bodies[0].beam.E``), the short
+    form ``<body name>.<key>`` (e.g. ``beam.E``, ``link1.rho``) for a key of that body's source block,
+    or, in a one-body scene, the bare key (``E``) when no scene parameter has that name.
     Any other key of a body (``frame``, ``joint``, ...) shapes the model and cannot be swept.
     """
     from .bodies import SOURCES
@@ -79,7 +80,7 @@ def body_value(scene: Scene, name: str) -> tuple[int, str, str] | None:
     else:
         m = _SHORT_PATH.match(name)
         if not m:
-            return None
+            return _one_body_key(scene, name)
         names = [b.name for b in scene.bodies]
         if m.group(1) not in names:
             raise SceneError(f"--set {name}: no body named {m.group(1)!r} (the bodies: {', '.join(names)})")
@@ -91,6 +92,15 @@ def body_value(scene: Scene, name: str) -> tuple[int, str, str] | None:
                          "source block; a sweep changes numbers of the source block only (a frame, joint or "
                          "damping choice shapes the model: run each choice on its own)")
     return i, kind, key
+
+
+def _one_body_key(scene: Scene, name: str) -> tuple[int, str, str] | None:
+    """A bare key (``E``) of a one-body scene's source block, when no scene parameter has that name."""
+    from .bodies import source_module
+    if name in scene.parameters or len(scene.bodies) != 1:
+        return None
+    b = scene.bodies[0]
+    return (0, b.source_type, name) if name in source_module(b.source_type).SCENE_KEYS else None
 
 
 def _values(name: str, text: str) -> list[float]:

@@ -136,3 +136,16 @@ def test_a_structural_change_is_refused_before_any_build(tmp_path):
     with pytest.raises(SceneError, match=r"beam.modes=3: changes the structure of body beam \(n_modes: 4 -> 3"):
         sweep_scene(sc, parse_settings(sc, ["beam.modes=4,3"]), workers=1, cache=tmp_path / "cache")
     assert not (tmp_path / "cache").exists()
+
+
+def test_a_bare_key_names_the_one_body_value():
+    """``--set E=60e9:80e9:5`` in a one-body scene: the beam's E, five values; the same value named twice
+    (bare and by key path) is refused."""
+    from symflex.scene import SceneError, load_scene
+    from symflex.sweep import edited_scene, parse_settings
+    s = load_scene(Path(__file__).resolve().parent.parent / "examples" / "spin_up_beam.yaml")
+    grid = parse_settings(s, ["E=60e9:80e9:5"])
+    assert grid == {"E": [6e10, 6.5e10, 7e10, 7.5e10, 8e10]}
+    assert edited_scene(s, {"E": 6.5e10}).bodies[0] != s.bodies[0]
+    with pytest.raises(SceneError, match="given twice"):
+        parse_settings(s, ["E=6e10", "bodies[0].beam.E=7e10"])
