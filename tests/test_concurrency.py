@@ -42,7 +42,8 @@ def _scene(tmp_path: Path, name: str, extra: str = "") -> Path:
 
 
 def _build_dirs(cache: Path) -> list[Path]:
-    return [d for d in cache.iterdir() if d.is_dir()]
+    """The build directories (the body-stage cache, symflex.stage_cache, sits beside them)."""
+    return [d for d in cache.iterdir() if d.is_dir() and d.name != "body-stages"]
 
 
 def _temporaries(d: Path) -> list[str]:
