@@ -151,19 +151,21 @@ def cmd_modes(args) -> int:
     from .scene import load_scene
     scene = load_scene(args.scene)
     r = run_modes(scene, _out(args, scene), cache=_cache(args), progress=_progress(args.quiet))
-    for k, f, z, wbar in r["rows"]:         # the rows of modes.csv
+    for k, f, z, wbar, body, share, _ in r["rows"]:         # the rows of modes.csv
         bar = f"  omega_bar {wbar: .9g}" if wbar is not None else ""
-        print(f"  mode {k:3d}  {f: .9g} Hz{bar}  damping ratio {z: .3g}")
+        dom = f"  {body} {100 * share:.1f}%" if body is not None else ""
+        print(f"  mode {k:3d}  {f: .9g} Hz{bar}  damping ratio {z: .3g}{dom}")
     for f in r["files"].values():
         print(f)
     return 0
 
 
 def cmd_animate(args) -> int:
-    from .animate import parse_size, run_animate
+    from .animate import check_options, parse_size, run_animate
     from .scene import load_scene
-    try:
+    try:                      # a bad option is a command-line error (exit 2), found before anything is built
         size = parse_size(args.size)
+        check_options(args.magnify, args.frames, args.fps, size)
     except ValueError as e:
         raise UsageError(str(e)) from None
     scene = load_scene(args.scene)

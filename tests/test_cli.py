@@ -265,3 +265,12 @@ def test_progress_bar_on_a_terminal_and_lines_otherwise():
 
 def test_cli_uses_the_progress_reporter():
     assert isinstance(cli._progress(True), cli.Progress)
+
+
+@pytest.mark.parametrize("opt", [["--fps", "300"], ["--frames", "1"], ["--size", "10x10"]])
+def test_animate_options_beyond_their_range_exit_2(opt, tmp_path, capsys):
+    """A range error of `symflex animate` is a command-line error: exit 2, before anything is built."""
+    scene = Path(__file__).resolve().parent.parent / "examples" / "two_mass.yaml"
+    assert main(["animate", str(scene), "--out", str(tmp_path / "a"), *opt]) == 2
+    assert opt[0] in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()
