@@ -6,6 +6,11 @@ with zero rates where the accelerations vanish (found by Newton's method),
 rigid-body coordinates as given. The Jacobian comes from the generated
 ``jac_<model>_ode`` function. A sweep changes a scene parameter only: the
 parameter vector changes, the compiled code is reused.
+
+Each mode's kinetic energy is split among the bodies (modal participation): with the mass matrix
+M at the equilibrium and the velocity part v of the mode's state eigenvector (made real at the
+phase of maximum norm), body b's share is v_b^T (M v)_b / v^T M v over the speeds that are body
+b's own (its joint speeds and modal rates). The shares sum to one.
 """
 
 from __future__ import annotations
@@ -27,6 +32,14 @@ class Modes:
     damping_ratios: np.ndarray
     eigenvalues: np.ndarray      # all eigenvalues of the state matrix
     state: np.ndarray            # the equilibrium linearized about
+    vectors: np.ndarray | None = None   # state eigenvectors of the oscillatory modes (columns), as frequencies_hz
+    bodies: tuple = ()                  # the scene's body names, the columns of ``shares``
+    shares: np.ndarray | None = None    # (modes, bodies): each body's share of the mode's kinetic energy
+
+    def dominant(self, k: int) -> tuple:
+        """(body, share) of the body with the largest kinetic-energy share in mode ``k`` (0-based)."""
+        j = int(np.argmax(self.shares[k]))
+        return self.bodies[j], float(self.shares[k, j])
 
 
 def _modal_slices(layout):
@@ -68,14 +81,55 @@ def linear_modes(prep: Prepared, b: Build, t: float | None = None, parameters: d
     t = scene.simulation.t_end if t is None else float(t)
     x = equilibrium(model, t, initial_x(scene, lay), p)
     jac = model.function("ode").jacobian()
-    A = np.array(jac(t, x, np.zeros(0), p, model.u_or_default(t, p), 0, 0, 0, 0)[1])
-    ev = np.linalg.eigvals(A)
-    osc = ev[ev.imag > 1e-9 * max(1.0, np.abs(ev).max())]
-    mag = np.abs(osc)
-    order = np.argsort(mag)
-    freqs = mag[order] / (2 * np.pi)
-    zeta = -osc.real[order] / mag[order]
-    return Modes(freqs, zeta, ev, x)
+    u = model.u_or_default(t, p)
+    A = np.array(jac(t, x, np.zeros(0), p, u, 0, 0, 0, 0)[1])
+    ev, V = np.linalg.eig(A)
+    osc = np.flatnonzero(ev.imag > 1e-9 * max(1.0, np.abs(ev).max()))
+    osc = osc[np.argsort(np.abs(ev[osc]), kind="stable")]
+    mag = np.abs(ev[osc])
+    freqs = mag / (2 * np.pi)
+    zeta = -ev[osc].real / mag
+    M = np.array(model.function("mass")(t, x, p, u))
+    bodies = tuple(bd.name for bd in scene.bodies)
+    shares = energy_shares(M, V[lay.n_q:, osc], body_speeds(scene, lay))
+    return Modes(freqs, zeta, ev, x, V[:, osc], bodies, shares)
+
+
+def body_speeds(scene, layout) -> dict:
+    """{body: indices into the speeds w (the last ``n_w`` entries of x) that are its own}: its joint
+    speeds and modal rates, found by the body's name prefix (:func:`symflex.system.name_prefix`); in a
+    one-body scene every speed is the body's. A body with no speeds of its own (rigid on a fixed
+    joint) has none: its motion is carried by, and its energy counted with, the speeds of others."""
+    from .system import name_prefix
+    names = layout.x[layout.n_q:layout.n_q + layout.n_w]
+    out = {bd.name: [] for bd in scene.bodies}
+    if not scene.jointed:
+        out[scene.bodies[0].name] = list(range(len(names)))
+        return out
+    prefixes = sorted(((name_prefix(scene, b), b) for b in out), key=lambda e: -len(e[0]))
+    for i, nm in enumerate(names):
+        owner = next((b for pre, b in prefixes if nm.startswith(pre)), None)
+        if owner is None:
+            raise ValueError(f"state {nm!r} belongs to no body (bodies: {', '.join(out)})")
+        out[owner].append(i)
+    return out
+
+
+def energy_shares(M: np.ndarray, V: np.ndarray, speeds: dict) -> np.ndarray:
+    """Each body's share of each mode's kinetic energy: (modes, bodies), rows summing to one.
+
+    ``V``: the speed parts of the modes' eigenvectors (columns), complex; each is made real at the
+    phase of maximum norm, v = Re(exp(i phi) z), and body b's share is v_b^T (M v)_b / v^T M v.
+    """
+    out = np.zeros((V.shape[1], len(speeds)))
+    for k in range(V.shape[1]):
+        z = V[:, k]
+        v = np.real(np.exp(-0.5j * np.angle(np.sum(z * z))) * z)
+        Mv = M @ v
+        total = v @ Mv
+        for j, idx in enumerate(speeds.values()):
+            out[k, j] = v[idx] @ Mv[idx] / total
+    return out
 
 
 def campbell(prep: Prepared, b: Build, parameter: str, values, t: float | None = None, progress=None) -> list[Modes]:
@@ -93,10 +147,16 @@ def campbell(prep: Prepared, b: Build, parameter: str, values, t: float | None =
 
 def mode_rows(m, an) -> list:
     """The rows ``symflex modes`` prints and writes to modes.csv: (mode, frequency in Hz, damping
-    ratio, omega_bar = 2 pi f x ``frequency_scale`` or None), for the first ``an.n_frequencies``."""
+    ratio, omega_bar = 2 pi f x ``frequency_scale`` or None, dominant body, its share, every body's
+    share in the order of ``m.bodies``), for the first ``an.n_frequencies``. Without shares
+    (``m.shares`` None) the last three are None."""
     sc = an.frequency_scale
-    return [(k, float(f), float(z), 2 * np.pi * float(f) * sc if sc else None)
-            for k, (f, z) in enumerate(zip(m.frequencies_hz[:an.n_frequencies], m.damping_ratios), start=1)]
+    shares = getattr(m, "shares", None)
+    rows = []
+    for k, (f, z) in enumerate(zip(m.frequencies_hz[:an.n_frequencies], m.damping_ratios), start=1):
+        part = (*m.dominant(k - 1), tuple(float(v) for v in shares[k - 1])) if shares is not None else (None,) * 3
+        rows.append((k, float(f), float(z), 2 * np.pi * float(f) * sc if sc else None, *part))
+    return rows
 
 
 def run_modes(scene, out, cache=None, progress=None) -> dict:
@@ -119,9 +179,11 @@ def run_modes(scene, out, cache=None, progress=None) -> dict:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     rows = mode_rows(m, an)
-    w.writerow(["mode", "frequency_hz", "damping_ratio"] + (["omega_bar"] if an.frequency_scale else []))
-    for k, f, z, wb in rows:
-        w.writerow([k, repr(f), repr(z)] + ([repr(wb)] if wb is not None else []))
+    w.writerow(["mode", "frequency_hz", "damping_ratio"] + (["omega_bar"] if an.frequency_scale else [])
+               + ["dominant_body", "share"] + [f"share_{nm}" for nm in m.bodies])
+    for k, f, z, wb, dom, sh, shs in rows:
+        w.writerow([k, repr(f), repr(z)] + ([repr(wb)] if wb is not None else []) + [dom, repr(sh)]
+                   + [repr(v) for v in shs])
     files["modes"] = out / "modes.csv"
     write_atomic(files["modes"], buf.getvalue())
     from . import plots

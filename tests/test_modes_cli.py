@@ -54,9 +54,10 @@ def southwell(ends, b):
     return (w @ (0.5 * (1 - x ** 2) * slope(ends, b, x) ** 2)) / (w @ shape(ends, b, x) ** 2)
 
 
-def read_csv(path):
+def read_csv(path, ncols=None):
+    """(header, numbers) of a csv file's first ``ncols`` columns (all without)."""
     with open(path) as fh:
-        rows = list(csv.reader(fh))
+        rows = [r[:ncols] for r in csv.reader(fh)]
     return rows[0], np.array([[float(v) for v in r] for r in rows[1:]])
 
 
@@ -91,7 +92,7 @@ def test_campbell_csv_is_the_rotating_cantilever(campbell_cli):
 
 def test_modes_csv_is_the_linearization_at_the_scenes_speed(campbell_cli):
     """modes.csv at the scene's own lambda = 6 (analysis.time 1 s): frequencies in Hz, no damping."""
-    head, tab = read_csv(campbell_cli / "modes.csv")
+    head, tab = read_csv(campbell_cli / "modes.csv", 4)       # then dominant_body, share, share_<body>
     assert head == ["mode", "frequency_hz", "damping_ratio", "omega_bar"]     # frequency_scale 1 s
     np.testing.assert_array_equal(tab[:, 0], [1, 2, 3])
     np.testing.assert_allclose(2 * np.pi * tab[:, 1], PUBLISHED[6.0], rtol=1e-3)
