@@ -130,7 +130,7 @@ analysis:
     for i, lv in enumerate(PUBLISHED, start=1):
         np.testing.assert_allclose(tab[i, 1:], PUBLISHED[lv][:2], rtol=2e-3)
     # and modes.csv stays in Hz: the scene's Om = 0, omega_1 = b_1^2 / s
-    _, m = read_csv(tmp_path / "out" / "modes.csv")
+    _, m = read_csv(tmp_path / "out" / "modes.csv", ncols=2)
     assert 2 * np.pi * m[0, 1] == pytest.approx(roots("clamped-free", 1)[0] ** 2 / s, rel=1e-8)
 
 
