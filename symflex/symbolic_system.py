@@ -245,7 +245,12 @@ class _Former:
         ren = {s: self.sym(pre + nm, pt.entries[nm]) for nm, s in inv.params}
         self.body_symbols[pt.spec.name] = tuple(ren.values())
         n = pt.structure.n_modes
-        X = lambda e: sp.sympify(e).xreplace(ren)   # noqa: E731
+        def X(e):   # e: a sympy expression of the invariant symbols, or the integer 0 of an empty sum
+            if isinstance(e, int):
+                return sp.Integer(e)
+            if not isinstance(e, sp.Basic):
+                raise TypeError(f"an invariant expression must be a sympy expression, got {type(e).__name__}")
+            return e.xreplace(ren)
         c = sp.Matrix([X(inv.c0[a] + sum((inv.S[a, i] * eta[i] for i in range(n)), 0)) for a in (0, 1)])
         S = sp.Matrix(2, n, lambda a, i: X(inv.S[a, i]))
         Jzz = X(inv.J0[2, 2] + sum((inv.J1[i][2, 2] * eta[i] for i in range(n)), 0)
