@@ -140,7 +140,8 @@ class Assembler:
                                                  self.probe.get(sb.name))
         return self.body_cache[key]
 
-    def _add_body(self, sb):
+    def _pose(self, sb):
+        """The body's kinematics, recorded in ``self.state``: (d, eta, etadot, R, A, w, g, J6, Je, step)."""
         d = self.co.idx[sb.name]
         eta, etad = (self.q[d["eta_q"]], self.u[d["eta_u"]]) if sb.n else (ca.MX(0, 1), ca.MX(0, 1))
         if sb.joint.parent == "ground" and sb.joint.type in ("free", "motion"):
@@ -149,6 +150,10 @@ class Assembler:
             R, A, w, g, J6, step = self._joint_state(sb, d, eta, etad)
         Je = select(d["eta_u"], self.ncol)
         self.state[sb.name] = (R, A, w, g, eta, etad, J6, Je)
+        return d, eta, etad, R, A, w, g, J6, Je, step
+
+    def _add_body(self, sb):
+        d, eta, etad, R, A, w, g, J6, Je, step = self._pose(sb)
         Jb = ca.vertcat(J6[self.kept, :], Je)
         gb = ca.vertcat(g[self.kept], ca.MX.zeros(sb.n))
         Ju, Js = Jb[:, :self.nu], Jb[:, self.nu:]

@@ -29,7 +29,7 @@ import numpy as np
 
 from .assembly import Assembler
 from .params import parameter_values
-from .system import select, system_bodies
+from .system import system_bodies
 
 log = logging.getLogger(__name__)
 
@@ -129,13 +129,7 @@ class _PoseAssembler(Assembler):
     """The assembly's kinematic pass only: every body's (R, A, w) and nothing of its equations."""
 
     def _add_body(self, sb):
-        d = self.co.idx[sb.name]
-        eta, etad = (self.q[d["eta_q"]], self.u[d["eta_u"]]) if sb.n else (ca.MX(0, 1), ca.MX(0, 1))
-        if sb.joint.parent == "ground" and sb.joint.type in ("free", "motion"):
-            R, A, w, g, J6, _ = self._root_state(sb, d)
-        else:
-            R, A, w, g, J6, _ = self._joint_state(sb, d, eta, etad)
-        self.state[sb.name] = (R, A, w, g, eta, etad, J6, select(d["eta_u"], self.ncol))
+        self._pose(sb)
 
 
 class Kinematics:
