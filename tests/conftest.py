@@ -41,6 +41,12 @@ SLOW_CASES = {
     "tests/test_fourth_order.py::test_spin_up_tip_error_against_the_reference[spin_up_beam-      stiffening_order: 4\\n-0.00013]",
     "tests/test_prune.py::test_the_report_says_when_pruning_is_not_within_the_tolerance",   # test_pruning_the_spin_up_beam...
     "tests/test_stiffening.py::test_in_plane_bending_feels_centrifugal_softening",
+    "tests/test_fourth_order.py::test_spin_up_tip_error_against_the_reference"
+    "[spin_up_beam_fourth_order--5e-05]",                                                     # [spin_up_beam--0.0009]
+    "tests/test_linearize.py::test_eigenvalues_give_the_frequencies_of_symflex_modes[arm]",   # [the spin-up beam]
+    "tests/test_spinup_reference.py::test_spinup_reference_values_default_N",                # test_tip_geometry_and_api
+    "tests/test_lumped.py::test_elastic_modes_sparse_shift_invert_path",                     # the dense path's tests
+    "tests/test_effects.py::test_an_effect_list_on_jointed_bodies_matches_the_one_body_scene",  # one-body effect lists
 }
 SLOW_PARAMS = {("tests/test_codegen.py", "tri_tisserand")}   # the module fixture's Tisserand scene: two_mass etc. stay
 
