@@ -12,6 +12,7 @@ themselves are read at run time from CasADi's ``*_sparsity_out`` arrays.
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from .functions import JACOBIAN_LIMIT
 from .model import CasadiModel
@@ -42,6 +43,34 @@ def _blocks(jac: ca.Function, pairs, nx: int) -> list[dict]:
     return rows
 
 
+def kinematics_are_rates(dae: ca.Function, nx: int, nw: int) -> bool:
+    """True when the DAE's kinematic rows read q' = w exactly (d(ode_q)/d(x, z) is the constant [0 I 0]):
+    joint and modal coordinates. The driver's Newton solve then reduces to the size of z; otherwise
+    (rotation parameters of a floating body, q' = N(q) w) it is the full (x, z). Decided symbolically;
+    the rows w' = wdot that both reductions rely on are checked the same way."""
+    nq = nx - nw
+    args = [ca.MX.sym(dae.name_in(i), dae.sparsity_in(i)) for i in range(dae.n_in())]
+    every = ca.vertcat(*[ca.vec(a) for a in args])
+    xz = ca.vertcat(args[1], args[2])
+    J = ca.jacobian(dae(*args)[0], xz)
+
+    def constant(rows, want) -> bool:
+        if ca.depends_on(rows, every):
+            return False
+        # no dependence: the value at any point is the value (a point of ones: finite for the kinematics)
+        kin = ca.Function("kin", args, [ca.densify(rows)])
+        value = np.array(kin(*[np.ones(a.shape) for a in args])).reshape(want.shape)
+        return bool(np.array_equal(value, want))
+
+    w_rows = np.zeros((nw, xz.numel()))
+    w_rows[:, nx:nx + nw] = np.eye(nw)
+    if not constant(J[nq:, :], w_rows):
+        raise RuntimeError(f"{dae.name()}: the rows w' of the DAE must read w' = wdot")
+    q_rows = np.zeros((nq, xz.numel()))
+    q_rows[:, nq:nx] = np.eye(nq, nw)
+    return nq == nw and nq > 0 and constant(J[:nq, :], q_rows)
+
+
 def embedding_context(model: CasadiModel) -> dict:
     """What the embedding templates need beyond the function table: sizes, the Jacobian's blocks, the
     inputs' bounds, the work sizes of the functions the driver calls.
@@ -66,6 +95,10 @@ def embedding_context(model: CasadiModel) -> dict:
         jac = _blocks(fns["jac_dae"], _BLOCKS, nx)
         if nu:
             jac_u = _blocks(fns["jac_dae"], (("ode", "u", 0, 0), ("alg", "u", 1, 0)), nx)
+    # the Newton systems' size (templates/idas.c.j2, "The Newton systems"): z where q' = w (q and w
+    # eliminated), the full (x, z) otherwise
+    rates = bool(jac) and kinematics_are_rates(fns["dae"], nx, nw)
+    ns = nz if rates else nx + nz
     nnz = [nx + nz, nu, nw * nw]
     nnz += [sum(b["nnz"] for b in blk) for blk in (jac, jac_u) if blk]
     mass = fns.get("mass")
@@ -76,7 +109,7 @@ def embedding_context(model: CasadiModel) -> dict:
             bounds.append({"index": i, "name": lay.u[i], "min": None if lo is None else _c(lo),
                            "max": None if hi is None else _c(hi), "unit": e.get("unit", "")})
     return {
-        "idas": idas, "jac": jac, "jac_u": jac_u, "nx": nx, "nz": nz, "nu": nu, "nw": nw, "np": len(lay.p),
+        "idas": idas, "jac": jac, "jac_u": jac_u, "rates": rates, "ns": ns, "nx": nx, "nz": nz, "nu": nu, "nw": nw, "np": len(lay.p),
         "n_lambda": lay.n_lambda, "z_atol": _c(Z_ATOL), "jacobian_limit": JACOBIAN_LIMIT,
         "has_default": "input_default" in fns, "u_bounds": bounds,
         "mass_nnz": int(mass.nnz_out(0)) if mass is not None else 0,

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -124,7 +125,15 @@ SCENES = {
     "flexible_slider_crank": lambda: load_scene(ROOT / "examples" / "flexible_slider_crank.yaml"),
     "spin_up_beam": lambda: load_scene(ROOT / "examples" / "spin_up_beam.yaml"),
     "stiff_rod": _stiff_rod,
+    # the first half second of the tumbling free beam (quaternion and mean-axis frame): over its 10 s the
+    # two integrators' phase errors at rtol 1e-8 grow past 1e-6 of the range
+    "free_beam": lambda: parse_scene((ROOT / "examples" / "free_beam.yaml").read_text().replace(
+        "t_end: 10.0", "t_end: 0.5").replace("n_output: 1001", "n_output: 51"), ROOT / "examples"),
 }
+# the unknowns of the driver's Newton systems ("The Newton systems" in templates/idas.c.j2): z where
+# every coordinate's rate is its velocity (joints, modes), all of (x, z) where rotation parameters move
+# with N(q) w (the tumbling free beam)
+REDUCED = {"flexible_slider_crank": "z", "spin_up_beam": "z", "stiff_rod": "z", "free_beam": "x+z"}
 
 
 def _tagged(stdout: str, tag: str) -> np.ndarray:
@@ -154,6 +163,7 @@ def _fd_jacobian(model, t, x, z, p) -> np.ndarray:
     "flexible_slider_crank",
     pytest.param("spin_up_beam", marks=pytest.mark.slow),
     pytest.param("stiff_rod", marks=pytest.mark.slow),
+    "free_beam",
 ])
 def test_c_idas_driver_reproduces_symflex_run(key, tmp_path):
     """Same trajectory as ``symflex run`` (outputs to 1e-6 of their range, each of q and w to 1e-6 of its
@@ -170,6 +180,8 @@ def test_c_idas_driver_reproduces_symflex_run(key, tmp_path):
     assert "jac_dae" in {row.key for row in b.manifest.functions}
     header = (b.directory / f"{name}_idas.h").read_text()
     assert f"#define {name.upper()}_IDAS_HAS_JACOBIAN 1" in header
+    ns = int(re.search(r"#define NS_ (\d+)", (b.directory / f"{name}_idas.c").read_text()).group(1))
+    assert ns == {"z": len(lay.z), "x+z": len(lay.x) + len(lay.z)}[REDUCED[key]]
 
     (tmp_path / "driver.c").write_text(DRIVER.replace("@N@", name).replace("@U@", name.upper()))
     fallback = key == "flexible_slider_crank"
@@ -210,7 +222,8 @@ def test_c_idas_driver_reproduces_symflex_run(key, tmp_path):
         if nm == "constraint_drift":      # round-off in both: the loop stays closed
             assert np.abs(yc[:, k]).max() < 1e-9
             continue
-        assert np.abs(yc[:, k] - ref.y[:, k]).max() <= 1e-6 * np.abs(ref.y[:, k]).max(), nm
+        # 1e-6 of the range, or 10 atol for an output that stays near zero (a conserved component)
+        assert np.abs(yc[:, k] - ref.y[:, k]).max() <= max(1e-6 * np.abs(ref.y[:, k]).max(), 10 * sim.atol), nm
 
     # stepping backwards is refused with a message
     back = [line for line in res.stdout.splitlines() if line.startswith("B ")][0]

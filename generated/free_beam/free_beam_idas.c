@@ -20,6 +20,9 @@
 #define NZ_ 10
 #define N_ (21 + 10)
 #define NW_ 10
+#define NQ_ (NX_ - NW_)
+#define NL_ (NZ_ - NW_)      /* the loops' multipliers */
+#define NY_ N_               /* IDAS's variables y = (x, z); y' = (x', z') */
 /* array lengths (ISO C has no empty arrays) */
 #define NZ1_ 10
 #define NP1_ 51
@@ -42,11 +45,14 @@ struct free_beam_idas {
   SUNMatrix A;
   SUNLinearSolver ls;
   double rtol, atol, t;
+  free_beam_idas_stats_t before;  /* the counters before the last (re)start */
   long max_steps, steps_before;   /* the step limit per call; steps before the last (re)start */
   int started, ready, restart, use_default;
   double p[NP1_];
   double u[NU1_];                 /* the held inputs */
-  double alg[NZ1_];
+  double ode[NX_], z[NZ1_];      /* the DAE's (qdot, wdot) and z = (w', lambda) of a residual */
+  double *Jf, *C, *r, *v, cj;      /* d(ode, alg)/d(x, z) (N_ x N_), its block C_q; solve work; c of the last Jacobian */
+  int *piv;                        /* the pivots of S's LU */
   work_t wk;
   char msg[512];
   char ida_msg[400];
@@ -171,7 +177,149 @@ static int eval_jac(work_t *wk, double t, const double *x, const double *z, cons
   return all_finite(J, N_ * N_) ? 0 : 1;
 }
 
-/* IDAS's residual F = (x' - ode ; alg). */
+/* Vector arithmetic of the driver's own, compiled with it: some SUNDIALS builds compile their serial
+ * vectors without optimization (Debian's 6.4.1 does: its N_VLinearSum_Serial keeps every value on the
+ * stack), and IDAS spends most of its own time in them. The vectors stay SUNDIALS' serial ones
+ * (memory, clone, destroy, array pointer); only the operations IDAS calls per step are replaced, and
+ * clones copy them. */
+static void v_linearsum(sunrealtype a, N_Vector x, sunrealtype b, N_Vector y, N_Vector z) {
+  const double *xd = NV_DATA_S(x), *yd = NV_DATA_S(y);
+  double *zd = NV_DATA_S(z);
+  sunindextype i, n = NV_LENGTH_S(z);
+  for (i = 0; i < n; ++i) zd[i] = a * xd[i] + b * yd[i];
+}
+
+static void v_const(sunrealtype c, N_Vector z) {
+  double *zd = NV_DATA_S(z);
+  sunindextype i, n = NV_LENGTH_S(z);
+  for (i = 0; i < n; ++i) zd[i] = c;
+}
+
+static void v_prod(N_Vector x, N_Vector y, N_Vector z) {
+  const double *xd = NV_DATA_S(x), *yd = NV_DATA_S(y);
+  double *zd = NV_DATA_S(z);
+  sunindextype i, n = NV_LENGTH_S(z);
+  for (i = 0; i < n; ++i) zd[i] = xd[i] * yd[i];
+}
+
+static void v_div(N_Vector x, N_Vector y, N_Vector z) {
+  const double *xd = NV_DATA_S(x), *yd = NV_DATA_S(y);
+  double *zd = NV_DATA_S(z);
+  sunindextype i, n = NV_LENGTH_S(z);
+  for (i = 0; i < n; ++i) zd[i] = xd[i] / yd[i];
+}
+
+static void v_scale(sunrealtype c, N_Vector x, N_Vector z) {
+  const double *xd = NV_DATA_S(x);
+  double *zd = NV_DATA_S(z);
+  sunindextype i, n = NV_LENGTH_S(z);
+  for (i = 0; i < n; ++i) zd[i] = c * xd[i];
+}
+
+static void v_abs(N_Vector x, N_Vector z) {
+  const double *xd = NV_DATA_S(x);
+  double *zd = NV_DATA_S(z);
+  sunindextype i, n = NV_LENGTH_S(z);
+  for (i = 0; i < n; ++i) zd[i] = fabs(xd[i]);
+}
+
+static void v_inv(N_Vector x, N_Vector z) {
+  const double *xd = NV_DATA_S(x);
+  double *zd = NV_DATA_S(z);
+  sunindextype i, n = NV_LENGTH_S(z);
+  for (i = 0; i < n; ++i) zd[i] = 1.0 / xd[i];
+}
+
+static void v_addconst(N_Vector x, sunrealtype b, N_Vector z) {
+  const double *xd = NV_DATA_S(x);
+  double *zd = NV_DATA_S(z);
+  sunindextype i, n = NV_LENGTH_S(z);
+  for (i = 0; i < n; ++i) zd[i] = xd[i] + b;
+}
+
+static sunrealtype v_wrmsnorm(N_Vector x, N_Vector w) {
+  const double *xd = NV_DATA_S(x), *wd = NV_DATA_S(w);
+  sunindextype i, n = NV_LENGTH_S(x);
+  double sum = 0.0, t;
+  for (i = 0; i < n; ++i) {
+    t = xd[i] * wd[i];
+    sum += t * t;
+  }
+  return sqrt(sum / (double)n);
+}
+
+static sunrealtype v_wrmsnormmask(N_Vector x, N_Vector w, N_Vector id) {   /* over the entries id > 0, divided by n */
+  const double *xd = NV_DATA_S(x), *wd = NV_DATA_S(w), *idd = NV_DATA_S(id);
+  sunindextype i, n = NV_LENGTH_S(x);
+  double sum = 0.0, t;
+  for (i = 0; i < n; ++i) {
+    t = idd[i] > 0.0 ? xd[i] * wd[i] : 0.0;
+    sum += t * t;
+  }
+  return sqrt(sum / (double)n);
+}
+
+static sunrealtype v_min(N_Vector x) {
+  const double *xd = NV_DATA_S(x);
+  sunindextype i, n = NV_LENGTH_S(x);
+  double m = xd[0];
+  for (i = 1; i < n; ++i)
+    if (xd[i] < m) m = xd[i];
+  return m;
+}
+
+static sunrealtype v_maxnorm(N_Vector x) {
+  const double *xd = NV_DATA_S(x);
+  sunindextype i, n = NV_LENGTH_S(x);
+  double m = 0.0;
+  for (i = 0; i < n; ++i)
+    if (fabs(xd[i]) > m) m = fabs(xd[i]);
+  return m;
+}
+
+/* z = sum_j c_j X_j; z may be any X_j (each entry is read before it is written). */
+static int v_linearcombination(int nvec, sunrealtype *c, N_Vector *X, N_Vector z) {
+  double *zd = NV_DATA_S(z), sum;
+  sunindextype i, n = NV_LENGTH_S(z);
+  int j;
+  if (nvec < 1) return -1;
+  for (i = 0; i < n; ++i) {
+    for (sum = 0.0, j = 0; j < nvec; ++j) sum += c[j] * NV_DATA_S(X[j])[i];
+    zd[i] = sum;
+  }
+  return 0;
+}
+
+/* Z_j = a_j x + Y_j. */
+static int v_scaleaddmulti(int nvec, sunrealtype *a, N_Vector x, N_Vector *Y, N_Vector *Z) {
+  const double *xd = NV_DATA_S(x);
+  sunindextype i, n = NV_LENGTH_S(x);
+  int j;
+  double xi;
+  if (nvec < 1) return -1;
+  for (i = 0; i < n; ++i)
+    for (xi = xd[i], j = 0; j < nvec; ++j) NV_DATA_S(Z[j])[i] = a[j] * xi + NV_DATA_S(Y[j])[i];
+  return 0;
+}
+
+static void own_ops(N_Vector v) {
+  v->ops->nvlinearsum = v_linearsum;
+  v->ops->nvconst = v_const;
+  v->ops->nvprod = v_prod;
+  v->ops->nvdiv = v_div;
+  v->ops->nvscale = v_scale;
+  v->ops->nvabs = v_abs;
+  v->ops->nvinv = v_inv;
+  v->ops->nvaddconst = v_addconst;
+  v->ops->nvwrmsnorm = v_wrmsnorm;
+  v->ops->nvwrmsnormmask = v_wrmsnormmask;
+  v->ops->nvmin = v_min;
+  v->ops->nvmaxnorm = v_maxnorm;
+  v->ops->nvlinearcombination = v_linearcombination;
+  v->ops->nvscaleaddmulti = v_scaleaddmulti;
+}
+
+/* IDAS's residual F = (x' - ode ; alg) in y = (x, z). */
 static int residual(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *user) {
   free_beam_idas *s = (free_beam_idas *)user;
   const double *y = N_VGetArrayPointer(yy), *yd = N_VGetArrayPointer(yp), *u;
@@ -184,21 +332,120 @@ static int residual(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *
   return 0;
 }
 
-/* dF/dy + c_j dF/dy' = (-d(ode)/d(x, z) + c_j [I 0] ; d(alg)/d(x, z)). */
+/* The Newton systems (dF/dy + c dF/dy') d = r, solved by LU with partial pivoting: factored with each
+ * Jacobian, solved at each Newton iteration. IDAS scales the step for a changed c itself (as for its
+ * dense solver), so the solve uses the c of the last Jacobian.
+ * Here rotation parameters move with q' = N(q) w, and y = (x, z): the full matrix of NS_ = NX + NZ
+ * unknowns, (c [I 0] - d(ode)/d(x, z) ; d(alg)/d(x, z)).
+ */
+#define NS_ 31
+#define NQ1_ 11
+#define JF(i, j) s->Jf[(size_t)(j) * N_ + (size_t)(i)]   /* d(ode, alg)/d(x, z), dense column-major */
+
+static int lu_factor(double *a, int n, int *piv) {
+  int i, j, k, p;
+  double m, t;
+  for (k = 0; k < n; ++k) {
+    double *ck = a + (size_t)k * n;
+    for (p = k, m = fabs(ck[k]), i = k + 1; i < n; ++i)
+      if (fabs(ck[i]) > m) m = fabs(ck[p = i]);
+    piv[k] = p;
+    if (!(m > 0.0) || !isfinite(m)) return 1;
+    if (p != k)
+      for (j = 0; j < n; ++j) {
+        t = a[(size_t)j * n + k];
+        a[(size_t)j * n + k] = a[(size_t)j * n + p];
+        a[(size_t)j * n + p] = t;
+      }
+    for (i = k + 1; i < n; ++i) ck[i] /= ck[k];
+    for (j = k + 1; j < n; ++j) {
+      double *c = a + (size_t)j * n;
+      if ((t = c[k]) != 0.0)
+        for (i = k + 1; i < n; ++i) c[i] -= ck[i] * t;
+    }
+  }
+  return 0;
+}
+
+static void lu_solve(const double *restrict a, int n, const int *restrict piv, double *restrict b) {
+  int i, k;
+  double t;
+  for (k = 0; k < n; ++k)
+    if (piv[k] != k) {
+      t = b[k];
+      b[k] = b[piv[k]];
+      b[piv[k]] = t;
+    }
+  for (k = 0; k < n; ++k)
+    for (t = b[k], i = k + 1; i < n; ++i) b[i] -= a[(size_t)k * n + i] * t;
+  for (k = n - 1; k >= 0; --k) {
+    b[k] /= a[(size_t)k * n + k];
+    for (t = b[k], i = 0; i < k; ++i) b[i] -= a[(size_t)k * n + i] * t;
+  }
+}
+
+/* IDAS's Jacobian call: d(ode, alg)/d(x, z) into Jf, and the reduced matrix S into A (NS_ x NS_). */
 static int jacobian(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, N_Vector rr, SUNMatrix A,
                     void *user, N_Vector tmp1, N_Vector tmp2, N_Vector tmp3) {
   free_beam_idas *s = (free_beam_idas *)user;
   const double *y = N_VGetArrayPointer(yy), *u;
-  double *J = SUNDenseMatrix_Data(A);
+  double *S = SUNDenseMatrix_Data(A), c1 = 1.0 / cj, v;
   int i, j, flag;
-  (void)yp; (void)rr; (void)tmp1; (void)tmp2; (void)tmp3;
+  (void)rr; (void)tmp1; (void)tmp2; (void)tmp3;
   if (inputs(&s->wk, t, s->p, s->use_default ? NULL : s->u, &u)) return -1;
-  flag = eval_jac(&s->wk, t, y, y + NX_, u, s->p, J);
+  (void)yp;
+  flag = eval_jac(&s->wk, t, y, y + NX_, u, s->p, s->Jf);
   if (flag) return flag < 0 ? -1 : 1;
-  for (j = 0; j < N_; ++j)
-    for (i = 0; i < NX_; ++i) J[j * N_ + i] = -J[j * N_ + i];
-  for (i = 0; i < NX_; ++i) J[i * N_ + i] += cj;
+  s->cj = cj;
+  for (j = 0; j < NS_; ++j)
+    for (i = 0; i < NS_; ++i) {
+      v = JF(i, j);
+      S[(size_t)j * NS_ + i] = i < NX_ ? (i == j ? cj : 0.0) - v : v;
+    }
+  (void)c1;
   return 0;
+}
+
+static SUNLinearSolver_Type ls_type(SUNLinearSolver ls) {
+  (void)ls;
+  return SUNLINEARSOLVER_DIRECT;
+}
+
+static int ls_setup(SUNLinearSolver ls, SUNMatrix A) {
+  free_beam_idas *s = (free_beam_idas *)ls->content;
+  return lu_factor(SUNDenseMatrix_Data(A), NS_, s->piv) ? SUNLS_LUFACT_FAIL : SUNLS_SUCCESS;
+}
+
+static int ls_solve(SUNLinearSolver ls, SUNMatrix A, N_Vector x, N_Vector b, sunrealtype tol) {
+  free_beam_idas *s = (free_beam_idas *)ls->content;
+  double *restrict v = s->v, *d = N_VGetArrayPointer(x), c1 = 1.0 / s->cj;
+  const double *bb = N_VGetArrayPointer(b);
+  int i;
+  (void)tol;
+  (void)c1;
+  memcpy(v, bb, (size_t)NY_ * sizeof(double));   /* x and b may be one vector */
+  lu_solve(SUNDenseMatrix_Data(A), NS_, s->piv, v);
+  for (i = 0; i < NY_; ++i) d[i] = v[i];
+  return SUNLS_SUCCESS;
+}
+
+static int ls_free(SUNLinearSolver ls) {
+  if (ls) {
+    ls->content = NULL;   /* the integrator's own: not freed here */
+    SUNLinSolFreeEmpty(ls);
+  }
+  return SUNLS_SUCCESS;
+}
+
+static SUNLinearSolver reduced_solver(free_beam_idas *s) {
+  SUNLinearSolver ls = SUNLinSolNewEmpty(s->sun);
+  if (!ls) return NULL;
+  ls->content = s;
+  ls->ops->gettype = ls_type;
+  ls->ops->setup = ls_setup;
+  ls->ops->solve = ls_solve;
+  ls->ops->free = ls_free;
+  return ls;
 }
 #if SUNDIALS_VERSION_MAJOR < 7
 
@@ -219,18 +466,21 @@ static int check_inputs(free_beam_idas *s, const double *u) {
   return 0;
 }
 
-/* From x at t (in yy): z by the solved system, x' = ode; yp's algebraic part 0. */
+/* From x at t (in yy): z = (wdot, lambda) by the solved system; y = (x, lambda) or (x, z), y' = (qdot, wdot, 0). */
 static int consistent(free_beam_idas *s, double t) {
-  double *y = N_VGetArrayPointer(s->yy), *yd = N_VGetArrayPointer(s->yp);
+  double *y = N_VGetArrayPointer(s->yy), *yd = N_VGetArrayPointer(s->yp), alg[NZ1_];
   const double *u;
   int i;
   if (inputs(&s->wk, t, s->p, s->use_default ? NULL : s->u, &u))
     return fail(s, FREE_BEAM_IDAS_EMODEL, "the inputs' scene defaults failed or are not finite");
-  if (eval_accel(&s->wk, t, y, u, s->p, y + NX_))
+  if (eval_accel(&s->wk, t, y, u, s->p, s->z))
     return fail(s, FREE_BEAM_IDAS_EMODEL, "free_beam_accel failed or gave a non-finite z (a singular mass matrix?)");
-  if (eval_dae(&s->wk, t, y, y + NX_, u, s->p, yd, s->alg))
+  if (eval_dae(&s->wk, t, y, s->z, u, s->p, yd, alg))
     return fail(s, FREE_BEAM_IDAS_EMODEL, "free_beam_dae failed or gave a non-finite value");
-  for (i = NX_; i < N_; ++i) yd[i] = 0.0;
+  for (i = 0; i < NZ_; ++i) {
+    y[NX_ + i] = s->z[i];
+    yd[NX_ + i] = 0.0;
+  }
   return 0;
 }
 
@@ -264,6 +514,11 @@ void free_beam_idas_free(free_beam_idas *s) {
   if (s->id) N_VDestroy(s->id);
   if (s->av) N_VDestroy(s->av);
   if (s->sun) SUNContext_Free(&s->sun);
+  free(s->Jf);
+  free(s->C);
+  free(s->r);
+  free(s->v);
+  free(s->piv);
   free(s);
 }
 
@@ -290,24 +545,33 @@ int free_beam_idas_create(free_beam_idas **out, double rtol, double atol, const 
     free(s);
     return FREE_BEAM_IDAS_ENOMEM;
   }
-  s->yy = N_VNew_Serial((sunindextype)N_, s->sun);
-  s->yp = N_VNew_Serial((sunindextype)N_, s->sun);
-  s->id = N_VNew_Serial((sunindextype)N_, s->sun);
-  s->av = N_VNew_Serial((sunindextype)N_, s->sun);
-  s->A = SUNDenseMatrix((sunindextype)N_, (sunindextype)N_, s->sun);
+  s->yy = N_VNew_Serial((sunindextype)NY_, s->sun);
+  s->yp = N_VNew_Serial((sunindextype)NY_, s->sun);
+  s->id = N_VNew_Serial((sunindextype)NY_, s->sun);
+  s->av = N_VNew_Serial((sunindextype)NY_, s->sun);
+  s->A = SUNDenseMatrix((sunindextype)NS_, (sunindextype)NS_, s->sun);   /* S: see "The Newton systems" */
+  s->Jf = (double *)malloc((size_t)N_ * N_ * sizeof(double));
+  s->C = (double *)malloc((size_t)NZ1_ * NQ1_ * sizeof(double));
+  s->r = (double *)malloc((size_t)NQ1_ * sizeof(double));
+  s->v = (double *)malloc((size_t)NS_ * sizeof(double));
+  s->piv = (int *)malloc((size_t)NS_ * sizeof(int));
   s->ida = IDACreate(s->sun);
-  if (!s->yy || !s->yp || !s->id || !s->av || !s->A || !s->ida) {
+  if (!s->yy || !s->yp || !s->id || !s->av || !s->A || !s->ida || !s->Jf || !s->C || !s->r || !s->v || !s->piv) {
     free_beam_idas_free(s);
     return FREE_BEAM_IDAS_ENOMEM;
   }
-  s->ls = SUNLinSol_Dense(s->yy, s->A, s->sun);
+  s->ls = reduced_solver(s);
   if (!s->ls) {
     free_beam_idas_free(s);
     return FREE_BEAM_IDAS_ENOMEM;
   }
+  own_ops(s->yy);   /* IDAS clones its vectors from yy, and they copy these */
+  own_ops(s->yp);
+  own_ops(s->id);
+  own_ops(s->av);
   id = N_VGetArrayPointer(s->id);
   av = N_VGetArrayPointer(s->av);
-  for (i = 0; i < N_; ++i) {
+  for (i = 0; i < NY_; ++i) {
     id[i] = i < NX_ ? 1.0 : 0.0;
     av[i] = i < NX_ ? atol : (atol > 1e-10 ? atol : 1e-10);
   }
@@ -347,6 +611,7 @@ static int restart(free_beam_idas *s, double t) {
   if (flag) return flag;
   if (!s->started) return start(s, t);
   s->steps_before += ida_steps(s);
+  free_beam_idas_stats(s, &s->before);
   if (IDAReInit(s->ida, t, s->yy, s->yp) != IDA_SUCCESS) return fail(s, FREE_BEAM_IDAS_ESETUP, "IDAReInit failed");
   return 0;
 }
@@ -410,7 +675,7 @@ int free_beam_idas_step_to(free_beam_idas *s, double t, double *x_out) {
 int free_beam_idas_get_z(const free_beam_idas *s, double *z) {
   if (!s || !z) return FREE_BEAM_IDAS_EARG;
   if (!s->ready) return fail(s, FREE_BEAM_IDAS_ESTATE, "get_z before init");
-  if (NZ_ > 0) memcpy(z, N_VGetArrayPointer(s->yy) + NX_, NZ1_ * sizeof(double));
+  memcpy(z, N_VGetArrayPointer(s->yy) + NX_, NZ_ * sizeof(double));
   return 0;
 }
 
@@ -420,6 +685,31 @@ double free_beam_idas_time(const free_beam_idas *s) {
 
 long free_beam_idas_num_steps(const free_beam_idas *s) {
   return s ? s->steps_before + ida_steps(s) : 0;
+}
+
+int free_beam_idas_stats(const free_beam_idas *s, free_beam_idas_stats_t *out) {
+  free_beam_idas_stats_t now;
+  long v;
+  if (!s || !out) return FREE_BEAM_IDAS_EARG;
+  memset(&now, 0, sizeof now);
+  if (s->started) {
+    if (IDAGetNumSteps(s->ida, &v) == IDA_SUCCESS) now.steps = v;
+    if (IDAGetNumResEvals(s->ida, &v) == IDA_SUCCESS) now.residuals = v;
+    if (IDAGetNumJacEvals(s->ida, &v) == IDA_SUCCESS) now.jacobians = v;
+    if (IDAGetNumLinSolvSetups(s->ida, &v) == IDA_SUCCESS) now.setups = v;
+    if (IDAGetNumNonlinSolvIters(s->ida, &v) == IDA_SUCCESS) now.newton_iterations = v;
+    if (IDAGetNumNonlinSolvConvFails(s->ida, &v) == IDA_SUCCESS) now.newton_failures = v;
+    if (IDAGetNumErrTestFails(s->ida, &v) == IDA_SUCCESS) now.error_test_failures = v;
+  }
+  now.steps += s->before.steps;
+  now.residuals += s->before.residuals;
+  now.jacobians += s->before.jacobians;
+  now.setups += s->before.setups;
+  now.newton_iterations += s->before.newton_iterations;
+  now.newton_failures += s->before.newton_failures;
+  now.error_test_failures += s->before.error_test_failures;
+  *out = now;
+  return 0;
 }
 
 int free_beam_idas_set_max_steps(free_beam_idas *s, long n) {

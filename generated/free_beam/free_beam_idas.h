@@ -95,6 +95,14 @@ double free_beam_idas_time(const free_beam_idas *s);
 long free_beam_idas_num_steps(const free_beam_idas *s);
 int free_beam_idas_set_max_steps(free_beam_idas *s, long n);
 
+/* IDAS's counters since create (summed over restarts): steps, residual evaluations, Jacobian
+ * evaluations, linear-solver setups (factorizations), Newton iterations, Newton convergence
+ * failures and error-test failures. */
+typedef struct {
+  long steps, residuals, jacobians, setups, newton_iterations, newton_failures, error_test_failures;
+} free_beam_idas_stats_t;
+int free_beam_idas_stats(const free_beam_idas *s, free_beam_idas_stats_t *out);
+
 /* The last error in words (empty after success); the meaning of a return code. */
 const char *free_beam_idas_message(const free_beam_idas *s);
 const char *free_beam_idas_strerror(int code);

@@ -78,7 +78,10 @@ if(TWO_MASS_STRICT AND CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(two_mass_objects PRIVATE -std=c99 -Wall -Wextra -pedantic -Werror)
 endif()
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_C_FLAGS)
-  target_compile_options(two_mass_objects PRIVATE -O2)   # symflex's choice for this size of C
+  # the generated functions at symflex's choice for their size of C; the wrappers and the driver (small,
+  # and the driver's linear algebra and vector arithmetic run at every step) at -O2
+  target_compile_options(two_mass_objects PRIVATE -O2)
+  set_source_files_properties(two_mass.c PROPERTIES COMPILE_OPTIONS "-O2")
 endif()
 
 foreach(_kind static shared)

@@ -95,6 +95,14 @@ double two_mass_idas_time(const two_mass_idas *s);
 long two_mass_idas_num_steps(const two_mass_idas *s);
 int two_mass_idas_set_max_steps(two_mass_idas *s, long n);
 
+/* IDAS's counters since create (summed over restarts): steps, residual evaluations, Jacobian
+ * evaluations, linear-solver setups (factorizations), Newton iterations, Newton convergence
+ * failures and error-test failures. */
+typedef struct {
+  long steps, residuals, jacobians, setups, newton_iterations, newton_failures, error_test_failures;
+} two_mass_idas_stats_t;
+int two_mass_idas_stats(const two_mass_idas *s, two_mass_idas_stats_t *out);
+
 /* The last error in words (empty after success); the meaning of a return code. */
 const char *two_mass_idas_message(const two_mass_idas *s);
 const char *two_mass_idas_strerror(int code);
