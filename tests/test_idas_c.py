@@ -94,6 +94,16 @@ int main(int argc, char **argv) {
   printf("\nM");
   for (i = 0; i < @U@_NW * @U@_NW; ++i) printf(" %.17g", M[i]);
   printf("\nS %ld\n", @N@_idas_num_steps(s));
+  {
+    @N@_idas_stats_t st;
+    @N@_idas_stats(s, &st);
+    printf("C %ld %ld %ld %ld %ld\n", st.steps, st.residuals, st.jacobians, st.setups, st.newton_iterations);
+  }
+  rc = @N@_idas_set_max_order(s, 0);
+  printf("O %d %d\n", rc, @N@_idas_set_max_order(s, 6));
+  rc = @N@_idas_set_max_order(s, 3);
+  i = @N@_idas_set_max_order(s, 4);
+  printf("P %d %d %s\n", rc, i, @N@_idas_message(s));
   @N@_idas_free(s);
   fclose(in);
   return 0;
@@ -225,6 +235,15 @@ def test_c_idas_driver_reproduces_symflex_run(key, tmp_path):
         # 1e-6 of the range, or 10 atol for an output that stays near zero (a conserved component)
         assert np.abs(yc[:, k] - ref.y[:, k]).max() <= max(1e-6 * np.abs(ref.y[:, k]).max(), 10 * sim.atol), nm
 
+    # IDAS's counters: the steps as num_steps counts them, at least one residual per step (the Newton
+    # iterations), an analytic Jacobian (no residuals spent on differences), a factorization per Jacobian
+    steps = int(_tagged(res.stdout, "S")[0][0])
+    c_steps, c_res, c_jac, c_setups, c_newton = _tagged(res.stdout, "C")[0].astype(int)
+    assert c_steps == steps and c_newton >= steps and c_res == c_newton and 0 < c_jac == c_setups <= c_newton
+    # the order limit: 1 to 5, and after init only lowered (with a message)
+    assert _tagged(res.stdout, "O")[0].tolist() == [-1, -1]
+    order = [line for line in res.stdout.splitlines() if line.startswith("P ")][0].split(maxsplit=3)
+    assert order[1:3] == ["0", "-1"] and "can only be lowered" in order[3]
     # stepping backwards is refused with a message
     back = [line for line in res.stdout.splitlines() if line.startswith("B ")][0]
     assert back.split()[1] == "-1" and "not before the current time" in back

@@ -78,10 +78,11 @@ if(FREE_BEAM_STRICT AND CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(free_beam_objects PRIVATE -std=c99 -Wall -Wextra -pedantic -Werror)
 endif()
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_C_FLAGS)
-  # the generated functions at symflex's choice for their size of C; the wrappers and the driver (small,
-  # and the driver's linear algebra and vector arithmetic run at every step) at -O2
+  # the generated functions at symflex's choice for their size of C; the wrappers at -O2; the driver at
+  # -O3 (small, and its linear algebra and vector arithmetic run at every step: vectorized)
   target_compile_options(free_beam_objects PRIVATE -O2)
   set_source_files_properties(free_beam.c PROPERTIES COMPILE_OPTIONS "-O2")
+  set_source_files_properties(free_beam_idas.c PROPERTIES COMPILE_OPTIONS "-O3")
 endif()
 
 foreach(_kind static shared)

@@ -94,6 +94,8 @@ int free_beam_idas_get_z(const free_beam_idas *s, double *z);
 double free_beam_idas_time(const free_beam_idas *s);
 long free_beam_idas_num_steps(const free_beam_idas *s);
 int free_beam_idas_set_max_steps(free_beam_idas *s, long n);
+/* The highest BDF order, 1 to 5 (IDAS's default 5); after init it can only be lowered. */
+int free_beam_idas_set_max_order(free_beam_idas *s, int k);
 
 /* IDAS's counters since create (summed over restarts): steps, residual evaluations, Jacobian
  * evaluations, linear-solver setups (factorizations), Newton iterations, Newton convergence

@@ -47,6 +47,7 @@ struct two_mass_idas {
   double rtol, atol, t;
   two_mass_idas_stats_t before;  /* the counters before the last (re)start */
   long max_steps, steps_before;   /* the step limit per call; steps before the last (re)start */
+  int max_order;                  /* BDF's highest order (IDAS's default 5) */
   int started, ready, restart, use_default;
   double p[NP1_];
   double u[NU1_];                 /* the held inputs */
@@ -277,15 +278,24 @@ static sunrealtype v_maxnorm(N_Vector x) {
   return m;
 }
 
-/* z = sum_j c_j X_j; z may be any X_j (each entry is read before it is written). */
+/* z = sum_j c_j X_j; z may be X_0 (SUNDIALS' contract), column by column. */
 static int v_linearcombination(int nvec, sunrealtype *c, N_Vector *X, N_Vector z) {
-  double *zd = NV_DATA_S(z), sum;
+  double *zd = NV_DATA_S(z);
+  const double *x0 = NV_DATA_S(X[0]), *xj;
   sunindextype i, n = NV_LENGTH_S(z);
   int j;
   if (nvec < 1) return -1;
-  for (i = 0; i < n; ++i) {
-    for (sum = 0.0, j = 0; j < nvec; ++j) sum += c[j] * NV_DATA_S(X[j])[i];
-    zd[i] = sum;
+  if (nvec == 1 || X[0] == z) {
+    if (c[0] != 1.0)
+      for (i = 0; i < n; ++i) zd[i] = c[0] * x0[i];
+  } else {
+    xj = NV_DATA_S(X[1]);
+    for (i = 0; i < n; ++i) zd[i] = c[0] * x0[i] + c[1] * xj[i];
+  }
+  for (j = (nvec == 1 || X[0] == z) ? 1 : 2; j < nvec; ++j) {
+    double cj = c[j];
+    xj = NV_DATA_S(X[j]);
+    for (i = 0; i < n; ++i) zd[i] += cj * xj[i];
   }
   return 0;
 }
@@ -535,6 +545,7 @@ int two_mass_idas_create(two_mass_idas **out, double rtol, double atol, const do
   s->rtol = rtol;
   s->atol = atol;
   s->max_steps = 100000;
+  s->max_order = 5;
   s->use_default = 1;
   if (TWO_MASS_NP > 0) memcpy(s->p, p, TWO_MASS_NP * sizeof(double));
 #if SUNDIALS_VERSION_MAJOR >= 7
@@ -590,7 +601,8 @@ static int start(two_mass_idas *s, double t0) {
       || IDASetJacFn(s->ida, jacobian) != IDA_SUCCESS
       || IDASetId(s->ida, s->id) != IDA_SUCCESS
       || IDASetSuppressAlg(s->ida, SUNTRUE) != IDA_SUCCESS
-      || IDASetMaxNumSteps(s->ida, s->max_steps) != IDA_SUCCESS)
+      || IDASetMaxNumSteps(s->ida, s->max_steps) != IDA_SUCCESS
+      || IDASetMaxOrd(s->ida, s->max_order) != IDA_SUCCESS)
     return fail(s, TWO_MASS_IDAS_ESETUP, "an IDAS setting was refused");
 #if SUNDIALS_VERSION_MAJOR < 7
   IDASetErrHandlerFn(s->ida, on_error, s);
@@ -709,6 +721,17 @@ int two_mass_idas_stats(const two_mass_idas *s, two_mass_idas_stats_t *out) {
   now.newton_failures += s->before.newton_failures;
   now.error_test_failures += s->before.error_test_failures;
   *out = now;
+  return 0;
+}
+
+int two_mass_idas_set_max_order(two_mass_idas *s, int k) {
+  if (!s || k < 1 || k > 5) return TWO_MASS_IDAS_EARG;
+  if (s->started && k > s->max_order) {
+    snprintf(s->msg, sizeof s->msg, "set_max_order: after init the order can only be lowered (%d > %d)", k, s->max_order);
+    return TWO_MASS_IDAS_EARG;
+  }
+  s->max_order = k;
+  if (s->started && IDASetMaxOrd(s->ida, k) != IDA_SUCCESS) return fail(s, TWO_MASS_IDAS_ESETUP, "IDASetMaxOrd failed");
   return 0;
 }
 

@@ -94,6 +94,8 @@ int two_mass_idas_get_z(const two_mass_idas *s, double *z);
 double two_mass_idas_time(const two_mass_idas *s);
 long two_mass_idas_num_steps(const two_mass_idas *s);
 int two_mass_idas_set_max_steps(two_mass_idas *s, long n);
+/* The highest BDF order, 1 to 5 (IDAS's default 5); after init it can only be lowered. */
+int two_mass_idas_set_max_order(two_mass_idas *s, int k);
 
 /* IDAS's counters since create (summed over restarts): steps, residual evaluations, Jacobian
  * evaluations, linear-solver setups (factorizations), Newton iterations, Newton convergence
