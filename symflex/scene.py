@@ -202,6 +202,11 @@ def parse_scene(text: str, directory: str | Path = ".", default_name: str = "sce
     bopt = r.sub("build", {})
     opt = bopt.string("optimization", "auto", choices=("auto", "-O0", "-Og", "-O1", "-O2", "-O3"))
     jac = bopt.string("jacobian", "auto", choices=("auto", "symbolic", "finite_difference"))
+    if simulation.integrator == "idas_c":       # the generated C driver integrates with the analytic Jacobian only
+        if jac == "finite_difference":
+            raise bopt.error("jacobian", "simulation.integrator idas_c needs the analytic Jacobian: symbolic or "
+                                         "auto, got 'finite_difference'")
+        jac = "symbolic"
     assembly = bopt.string("assembly", "auto", choices=("auto", "inline", "composed"))
     effects = parse_effects_keys(r, bodies, directory)
     r.finish()

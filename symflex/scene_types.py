@@ -19,7 +19,7 @@ __all__ = ["SOURCES", "JOINTS", "LOOPS", "INTEGRATORS", "OUTPUT_KINDS", "JOINT_O
 
 JOINTS = ("revolute", "prismatic", "spherical", "fixed", "free")
 LOOPS = ("revolute", "spherical")
-INTEGRATORS = ("idas", "cvodes", "adams", "rk")  # adams: CVODES with Adams-Moulton
+INTEGRATORS = ("idas", "cvodes", "adams", "rk", "idas_c")  # adams: CVODES with Adams-Moulton; idas_c: the generated C driver
 OUTPUT_KINDS = {
     # kind: (needs component, needs point, needs points, needs mode)
     "energy": (False, False, False, False),

@@ -51,7 +51,7 @@ def _failure(message, model, p, t_grid, xs, U=None) -> SimulationError:
 class Options:
     """Integrator choice and tolerances (see docs/scenes.md, ``simulation``)."""
 
-    method: str = "idas"     # idas | cvodes (BDF) | adams (CVODES Adams-Moulton) | rk (fixed-step RK4)
+    method: str = "idas"     # idas | cvodes (BDF) | adams (CVODES Adams-Moulton) | rk (fixed-step RK4) | idas_c
     rtol: float = 1e-8
     atol: float = 1e-10
     rk_steps: int = 10
@@ -232,6 +232,14 @@ def _integrate(model, x0, p, t_grid, options, U):
         return _idas_held(model, x0, p, t_grid, options, U)
     if options.method == "rk":
         return _rk_compiled(model, x0, p, t_grid, options.rk_steps, U)
+    if options.method == "idas_c":
+        from .idas_c import DriverError, run
+        try:
+            xs, stats = run(model.library, model.name, x0, p, t_grid, options.rtol, options.atol,
+                            options.max_num_steps, U)
+        except DriverError as e:
+            raise SimulationError(str(e)) from None
+        return SimulationResult(t_grid, xs, evaluate_outputs(model, t_grid, xs, p, U), lay, stats)
     integ, args = sundials_integrator(model, x0, p, t_grid, options, U)
     tic = time.perf_counter()
     try:

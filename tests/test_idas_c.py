@@ -384,3 +384,50 @@ def test_closed_loop_example_settles_and_balances_its_energy(tmp_path):
     lines = _run([tmp_path / "bounds"], env={}).stdout.splitlines()
     assert lines[0].startswith("-1 input tau1 = 11 is outside its scene bounds [-10, 10] N m"), lines
     assert lines[1].startswith("-7 "), lines
+
+
+def _with_integrator(path: Path, integrator: str, extra: str = ""):
+    text = path.read_text()
+    text = re.sub(r"integrator: \w+", f"integrator: {integrator}", text) if "integrator:" in text else \
+        text.replace("simulation: {", f"simulation: {{integrator: {integrator}, ")
+    return parse_scene(text + extra, path.parent)
+
+
+@pytest.mark.parametrize("scene_file", ["flexible_slider_crank.yaml",
+                                        pytest.param("two_link_arm.yaml", marks=pytest.mark.slow)])
+def test_symflex_runs_the_c_driver_as_integrator_idas_c(scene_file):
+    """``simulation.integrator: idas_c`` (symflex.idas_c): symflex builds the generated driver beside the
+    library and integrates through it in one call. At the scene's tolerances it is within 1e-6 of the
+    range of q and of w of a converged solution (IDAS at rtol 1e-12), or no further from it than twice
+    CasADi's IDAS at the same tolerances, with the inputs at their defaults and held per interval; it
+    reports IDAS's counters."""
+    path = ROOT / "examples" / scene_file
+    scene = _with_integrator(path, "idas_c")
+    assert scene.jacobian == "symbolic"           # auto resolves to what the driver needs
+    prep = prepare(scene)
+    b = build(prep)
+    model = load_model(b)
+    p = parameter_vector(prep, model.layout)
+    x0 = consistent_x0(prep, model, p)
+    sim = scene.simulation
+    t = np.linspace(0.0, sim.t_end, sim.n_output)
+    U = None
+    if model.n_inputs:      # a held torque per interval, from the scene's own default at the interval's start
+        U = np.array([model.u_or_default(tk, p) for tk in t[:-1]]) * 0.5
+    runs = {m: integrate(model, x0, p, t, Options(m, sim.rtol, sim.atol), u=U) for m in ("idas_c", "idas")}
+    c, ref = runs["idas_c"], runs["idas"]
+    exact = integrate(model, x0, p, t, Options("idas", 1e-12, 1e-14), u=U)
+    assert (b.directory / f"lib{b.manifest.name}_idas.so").exists()
+    assert c.stats["method"] == "idas_c" and c.stats["nsteps"] > 0 and c.stats["njevals"] > 0
+    assert c.stats["nfevals"] >= c.stats["nsteps"]
+    nq = model.layout.n_q
+    for part in (slice(0, nq), slice(nq, None)):      # q and w: to 1e-6 of the range, or as close to the
+        span = np.abs(ref.x[:, part]).max()           # converged solution as CasADi's IDAS (within 2x)
+        own = np.abs(ref.x[:, part] - exact.x[:, part]).max()
+        assert np.abs(c.x[:, part] - exact.x[:, part]).max() <= max(2 * own, 1e-6 * span)
+
+
+def test_idas_c_refuses_finite_difference_jacobians():
+    from symflex.validate import SceneError
+    with pytest.raises(SceneError, match=r"build\.jacobian.*idas_c needs the analytic Jacobian.*finite_difference"):
+        _with_integrator(ROOT / "examples" / "two_mass.yaml", "idas_c", "build: {jacobian: finite_difference}\n")

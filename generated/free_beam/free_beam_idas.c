@@ -684,6 +684,17 @@ int free_beam_idas_step_to(free_beam_idas *s, double t, double *x_out) {
   return 0;
 }
 
+int free_beam_idas_run(free_beam_idas *s, long n, const double *t, const double *u, double *x) {
+  long k;
+  int flag;
+  if (!s || n < 0 || (n > 0 && (!t || !x))) return FREE_BEAM_IDAS_EARG;
+  for (k = 0; k < n; ++k) {
+    (void)u;
+    if ((flag = free_beam_idas_step_to(s, t[k], x + k * NX_))) return flag;
+  }
+  return 0;
+}
+
 int free_beam_idas_get_z(const free_beam_idas *s, double *z) {
   if (!s || !z) return FREE_BEAM_IDAS_EARG;
   if (!s->ready) return fail(s, FREE_BEAM_IDAS_ESTATE, "get_z before init");

@@ -86,6 +86,10 @@ int free_beam_idas_set_input(free_beam_idas *s, const double *u);
 /* Integrate to t (>= the current time) and write x(t) to x_out (FREE_BEAM_NX values; may be NULL). */
 int free_beam_idas_step_to(free_beam_idas *s, double t, double *x_out);
 
+/* step_to each of the n times t[k] in turn, x(t[k]) into row k of x (n x FREE_BEAM_NX, row-major); with u
+ * (n x FREE_BEAM_NU: NULL here), input row k is held from the current time to t[k]. */
+int free_beam_idas_run(free_beam_idas *s, long n, const double *t, const double *u, double *x);
+
 /* z = (wdot, lambda) (FREE_BEAM_NZ values) at the current time. */
 int free_beam_idas_get_z(const free_beam_idas *s, double *z);
 

@@ -684,6 +684,17 @@ int two_mass_idas_step_to(two_mass_idas *s, double t, double *x_out) {
   return 0;
 }
 
+int two_mass_idas_run(two_mass_idas *s, long n, const double *t, const double *u, double *x) {
+  long k;
+  int flag;
+  if (!s || n < 0 || (n > 0 && (!t || !x))) return TWO_MASS_IDAS_EARG;
+  for (k = 0; k < n; ++k) {
+    (void)u;
+    if ((flag = two_mass_idas_step_to(s, t[k], x + k * NX_))) return flag;
+  }
+  return 0;
+}
+
 int two_mass_idas_get_z(const two_mass_idas *s, double *z) {
   if (!s || !z) return TWO_MASS_IDAS_EARG;
   if (!s->ready) return fail(s, TWO_MASS_IDAS_ESTATE, "get_z before init");

@@ -86,6 +86,10 @@ int two_mass_idas_set_input(two_mass_idas *s, const double *u);
 /* Integrate to t (>= the current time) and write x(t) to x_out (TWO_MASS_NX values; may be NULL). */
 int two_mass_idas_step_to(two_mass_idas *s, double t, double *x_out);
 
+/* step_to each of the n times t[k] in turn, x(t[k]) into row k of x (n x TWO_MASS_NX, row-major); with u
+ * (n x TWO_MASS_NU: NULL here), input row k is held from the current time to t[k]. */
+int two_mass_idas_run(two_mass_idas *s, long n, const double *t, const double *u, double *x);
+
 /* z = (wdot, lambda) (TWO_MASS_NZ values) at the current time. */
 int two_mass_idas_get_z(const two_mass_idas *s, double *z);
 
