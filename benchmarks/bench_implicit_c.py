@@ -21,7 +21,8 @@ counts, and the ratio
 
 (the issue's target: at most 5 on the 14-link chain). For comparison it runs CasADi's IDAS from Python
 on the same library (``symflex run``'s integrator, with the generated Jacobian, rtol 1e-6), and prints
-the largest difference of the final states between the two (both at rtol 1e-6).
+the largest difference of the final states between the two (both at rtol 1e-6), and the time of
+``simulation.integrator: idas_c`` (the same driver, called from symflex).
 """
 
 from __future__ import annotations
@@ -185,6 +186,8 @@ def main():
         py = simulate_scene(prep, b, Options("idas", 1e-6, 1e-8))
         py_times.append(time.perf_counter() - tic)
     py_tip = py.x[-1]
+    simulate_scene(prep, b, Options("idas_c", 1e-6, 1e-8))       # builds the driver beside the library
+    c_runs = [simulate_scene(prep, b, Options("idas_c", 1e-6, 1e-8)) for _ in range(args.repeats)]
 
     def runs(exe, order=5, rtol=1e-6, repeats=args.repeats):
         out = []
@@ -233,6 +236,9 @@ def main():
               f"{last['jacobians']:5d} {med['ratio']:20.2f} {float(np.abs(tip(last) - tip(ref)).max()):11.1e}")
     print(f"\nCasADi's IDAS from Python on the same library (its generated Jacobian, through CasADi): {statistics.median(py_times):.3f} s, "
           f"{int(py.stats.get('nsteps', 0))} steps")
+    print(f"symflex's integrator idas_c (the same driver, called once from Python): "
+          f"{statistics.median(r.stats['wall_time_s'] for r in c_runs):.3f} s, {c_runs[-1].stats['nsteps']} steps, "
+          f"|x_end - CasADi| {float(np.abs(c_runs[-1].x[-1] - py_tip).max()):.1e}")
     print("target: time/(evals x cost) <= 5 on the 14-link chain")
     shutil.rmtree(work, ignore_errors=True)
 
