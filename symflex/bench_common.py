@@ -25,7 +25,8 @@ ATOL_FACTOR = 1e-2        # atol = rtol * ATOL_FACTOR * state scale
 MAX_BEAM_MODES = 40       # what the scene validator allows per plane
 DIVERGED = 1.0            # a relative error above this is a diverged run, left out of the diagram
 N_EVAL = 10000            # states per timed call of the mapped force function
-METHOD_LABELS = {"idas": "IDAS (BDF)", "cvodes": "CVODES (BDF)", "adams": "CVODES (Adams)", "rk": "RK4 (fixed step)"}
+METHOD_LABELS = {"idas": "IDAS (BDF)", "cvodes": "CVODES (BDF)", "adams": "CVODES (Adams)", "rk": "RK4 (fixed step)",
+                 "idas_c": "IDAS (generated C driver)"}
 
 
 @dataclass(frozen=True)

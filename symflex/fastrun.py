@@ -11,6 +11,8 @@ same scene file reads it and drives the compiled C directly through ctypes:
 
 * ``integrator: rk``: the library's own loop ``<name>_rk4_integrate`` (the call the normal
   path makes);
+* ``idas_c``: the generated C IDAS driver the normal run built beside the library (its hash is
+  recorded), through symflex.idas_c's ctypes bindings;
 * ``idas``, ``cvodes``, ``adams``: the very integrator the normal path builds
   (:func:`symflex.simulate.sundials_integrator`), serialized next to the record
   (``<record>.casadi``) and evaluated through CasADi's C API (``casadi_c_*`` in libcasadi),
@@ -201,6 +203,13 @@ def load_record(scene_path, cache, key: str | None = None) -> dict:
             ok = False
         if not ok:
             raise Fallback("the serialized integrator is missing or changed")
+    if rec.get("idas_c"):
+        try:
+            ok = _sha256_file(rec["idas_c"]["driver"]) == rec["idas_c"]["driver_sha256"]
+        except OSError:
+            ok = False
+        if not ok:
+            raise Fallback("the IDAS driver library is missing or changed")
     rec["_path"] = str(path)
     return rec
 
@@ -235,6 +244,9 @@ def simulate_record(rec: dict) -> dict:
         if flag:
             raise Fallback(f"the compiled step returned {flag}")
         stats = {"method": "rk", "nsteps": rk["n"], "nfevals": 4 * rk["n"], "success": True}
+    elif method == "idas_c":
+        wall = _idas_c(rec, X0, P, xf)
+        stats = dict(rec["stats"])
     else:
         wall = _sundials(rec, X0, P, xf)
         stats = dict(rec["stats"])
@@ -289,6 +301,32 @@ def _sundials(rec: dict, X0, P, xf) -> float:
         ca.casadi_c_pop()
     if flag:
         raise Fallback(f"the integrator returned {flag}")
+    return wall
+
+
+def _idas_c(rec: dict, X0, P, xf) -> float:
+    """The generated C IDAS driver the record names (``simulation.integrator: idas_c``), through
+    symflex.idas_c's bindings; the wall time of its run."""
+    from .idas_c import Stats, bind
+    try:
+        fns = bind(ctypes.CDLL(rec["idas_c"]["driver"]), rec["name"])
+    except (OSError, AttributeError) as e:
+        raise Fallback(f"cannot load the IDAS driver ({e})") from None
+    o, t = rec["options"], rec["t"]
+    T = (ctypes.c_double * (len(t) - 1))(*t[1:])
+    s = ctypes.c_void_p()
+    if fns["create"](ctypes.byref(s), o["rtol"], o["atol"], P):
+        raise Fallback("the IDAS driver refused its settings")
+    try:
+        tic = time.perf_counter()
+        flag = fns["set_max_steps"](s, o["max_num_steps"]) or fns["init"](s, t[0], X0, None) or \
+            fns["run"](s, len(t) - 1, T, None, xf)
+        wall = time.perf_counter() - tic
+        fns["stats"](s, ctypes.byref(Stats()))
+    finally:
+        fns["free"](s)
+    if flag:
+        raise Fallback(f"the IDAS driver returned {flag}")
     return wall
 
 

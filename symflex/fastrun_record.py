@@ -147,6 +147,11 @@ def _record(scene_path, key, r, effects_lines, progress_lines, casadi_file: Path
                    stats={k: v for k, v in res.stats.items() if k != "wall_time_s"})
         if "z0" in args:
             rec["z0"] = [float(v) for v in np.asarray(args["z0"], dtype=float).ravel()]
+    elif options.method == "idas_c":         # the generated C driver, built beside the library by the run
+        from .idas_c import driver_library
+        drv = driver_library(model.library, model.name)
+        rec.update(idas_c={"driver": str(drv.resolve()), "driver_sha256": _sha256_file(drv)},
+                   stats={k: v for k, v in res.stats.items() if k != "wall_time_s"})
     else:
         raise NotRecordable(f"integrator {options.method}")
     f = model.function("outputs") if lay.y else None

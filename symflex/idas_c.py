@@ -5,7 +5,8 @@ The driver is built once per library, next to it (``lib<name>_idas.so``, linked 
 library and SUNDIALS; written to a temporary file and renamed), and called through ctypes: one call
 (``<name>_idas_run``) integrates through every output time, so no Python runs while IDAS steps. It needs
 the analytic Jacobian (a scene with ``idas_c`` resolves ``build.jacobian: auto`` to ``symbolic``) and
-SUNDIALS's headers and libraries (Debian: ``libsundials-dev``).
+SUNDIALS's headers and libraries (Debian: ``libsundials-dev``). A warm run (symflex.fastrun) calls the
+same library through :func:`bind` with no numpy or CasADi.
 """
 
 from __future__ import annotations
@@ -18,8 +19,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 LIBS = ["-lsundials_idas", "-lsundials_nvecserial", "-lsundials_sunmatrixdense", "-lm"]
 
 
@@ -27,7 +26,9 @@ class DriverError(RuntimeError):
     """The driver cannot be built or refuses the model (the message says what to change)."""
 
 
-class _Stats(ctypes.Structure):
+class Stats(ctypes.Structure):
+    """``<name>_idas_stats_t``."""
+
     _fields_ = [(nm, ctypes.c_long) for nm in ("steps", "residuals", "jacobians", "setups", "newton_iterations",
                                                "newton_failures", "error_test_failures")]
 
@@ -67,13 +68,15 @@ def driver_library(library: str | Path, name: str) -> Path:
     return out
 
 
-def _bind(lib: ctypes.CDLL, name: str):
+def bind(lib: ctypes.CDLL, name: str) -> dict:
+    """The driver's calls (create, init, run, set_max_steps, stats, message, strerror, free) with their
+    ctypes signatures."""
     dp, vp = ctypes.POINTER(ctypes.c_double), ctypes.c_void_p
     sig = {"create": ([ctypes.POINTER(vp), ctypes.c_double, ctypes.c_double, dp], ctypes.c_int),
            "init": ([vp, ctypes.c_double, dp, dp], ctypes.c_int),
            "run": ([vp, ctypes.c_long, dp, dp, dp], ctypes.c_int),
            "set_max_steps": ([vp, ctypes.c_long], ctypes.c_int),
-           "stats": ([vp, ctypes.POINTER(_Stats)], ctypes.c_int),
+           "stats": ([vp, ctypes.POINTER(Stats)], ctypes.c_int),
            "message": ([vp], ctypes.c_char_p),
            "strerror": ([ctypes.c_int], ctypes.c_char_p),
            "free": ([vp], None)}
@@ -90,7 +93,8 @@ def run(library: str | Path, name: str, x0: np.ndarray, p: np.ndarray, t_grid: n
     """Integrate from ``x0`` at ``t_grid[0]`` through ``t_grid[1:]``; ``U``: inputs held per interval
     (rows), or None for their scene defaults. Returns (states (n_t, nx), IDAS's counters and the wall
     time of the call). Raises :class:`DriverError` with the driver's message."""
-    fns = _bind(ctypes.CDLL(str(driver_library(library, name))), name)   # it loads the model's library
+    import numpy as np      # here: the warm path (symflex.fastrun) uses this module without numpy
+    fns = bind(ctypes.CDLL(str(driver_library(library, name))), name)   # it loads the model's library
     dp = ctypes.POINTER(ctypes.c_double)
     x0 = np.ascontiguousarray(x0, dtype=float)
     p = np.ascontiguousarray(p, dtype=float)
@@ -112,7 +116,7 @@ def run(library: str | Path, name: str, x0: np.ndarray, p: np.ndarray, t_grid: n
         check(fns["run"](s, len(t), t.ctypes.data_as(dp), None if uu is None else uu.ctypes.data_as(dp),
                          out.ctypes.data_as(dp)), "run")
         wall = time.perf_counter() - tic
-        st = _Stats()
+        st = Stats()
         fns["stats"](s, ctypes.byref(st))
     finally:
         fns["free"](s)

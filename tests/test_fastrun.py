@@ -80,11 +80,22 @@ CASES = {
     "two_mass idas": ("two_mass", (("t_end: 10.0", "t_end: 1.0"), ("n_output: 1001", "n_output: 101"))),
     "two_mass cvodes": ("two_mass", (("t_end: 10.0", "t_end: 1.0"), ("n_output: 1001", "n_output: 101"),
                                      ("integrator: idas", "integrator: cvodes"))),
+    "two_mass idas_c": ("two_mass", (("t_end: 10.0", "t_end: 1.0"), ("n_output: 1001", "n_output: 101"),
+                                     ("integrator: idas", "integrator: idas_c"))),
 }
+
+
+def _sundials_missing() -> bool:     # the generated C driver (integrator idas_c) needs SUNDIALS's headers
+    import shutil
+    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    return not cc or subprocess.run([cc, "-E", "-x", "c", "-"], input="#include <idas/idas.h>\n",
+                                    capture_output=True, text=True).returncode != 0
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_a_warm_run_gives_the_normal_paths_files_without_numpy_or_casadi(case, tmp_path):
+    if case.endswith("idas_c") and _sundials_missing():
+        pytest.skip("SUNDIALS IDAS headers not found (Debian/Ubuntu: apt-get install libsundials-dev)")
     example, edits = CASES[case]
     scene = _scene(tmp_path, example, edits)
     assert _run(scene, tmp_path / "normal") == 0                  # no record yet: the normal path, which writes one
@@ -108,6 +119,8 @@ def test_the_fourth_order_spin_up_scene_runs_warm_with_the_same_files(tmp_path):
 
 
 def _recorded(tmp_path, case="spin_up_beam idas"):
+    if case.endswith("idas_c") and _sundials_missing():
+        pytest.skip("SUNDIALS IDAS headers not found (Debian/Ubuntu: apt-get install libsundials-dev)")
     example, edits = CASES[case]
     scene = _scene(tmp_path, example, edits)
     assert _run(scene, tmp_path / "normal") == 0
