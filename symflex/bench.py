@@ -188,11 +188,14 @@ def _checks(run: BenchRun, y_ref: np.ndarray) -> dict:
 # 1. work-precision
 # ---------------------------------------------------------------------------
 def _work_precision(run: BenchRun, y_ref: np.ndarray) -> list[dict]:
-    """One row per integrator run that succeeded and did not diverge (IDAS, CVODES, Adams per rtol; RK4 per
-    steps per output interval)."""
+    """One row per integrator run that succeeded and did not diverge (IDAS, CVODES, Adams and the C driver
+    idas_c per rtol; RK4 per steps per output interval)."""
     mns = run.scene.simulation.max_num_steps
-    cases = [(m, tolerance_options(m, r, run.scale, mns)) for m in ("idas", "cvodes", "adams")
-             for r in run.settings.tolerances]
+    # the generated C driver too where the library has the analytic Jacobian it needs (a driver that
+    # cannot be built, e.g. without SUNDIALS's headers, is skipped with the reason)
+    methods = ("idas", "cvodes", "adams") + (("idas_c",) if "jac_dae" in {f.key for f in run.b.manifest.functions}
+                                             else ())
+    cases = [(m, tolerance_options(m, r, run.scale, mns)) for m in methods for r in run.settings.tolerances]
     cases += [("rk", Options("rk", rk_steps=k, max_num_steps=mns)) for k in run.settings.rk_steps]
     rows = []
     for k, (m, opt) in enumerate(cases, 1):

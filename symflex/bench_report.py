@@ -73,7 +73,7 @@ def plot_work_precision(result: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(7, 5))
     floor = 1e-17
-    for m, marker in (("idas", "o"), ("cvodes", "s"), ("adams", "^"), ("rk", "D")):
+    for m, marker in (("idas", "o"), ("cvodes", "s"), ("adams", "^"), ("idas_c", "v"), ("rk", "D")):
         # in the order of the nominal work (tightening rtol, more RK steps), however noisy the times
         rows = sorted((r for r in result["work_precision"] if r["method"] == m),
                       key=lambda r: r["rtol_or_steps"] if m == "rk" else -r["rtol_or_steps"])

@@ -2,6 +2,7 @@
 and the recommendation keeps its promise (quick settings on the two-mass example)."""
 
 import csv
+import sys
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,8 @@ from symflex.scene import load_scene
 from symflex.simulate import Options
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sundials_probe import sundials_missing  # noqa: E402
 SCENE = ROOT / "examples" / "two_mass.yaml"
 
 
@@ -30,7 +33,8 @@ def _errors(r, method):
     return [x["rtol_or_steps"] for x in rows], [x["error"] for x in rows]
 
 
-@pytest.mark.parametrize("method", ["idas", "cvodes"])
+@pytest.mark.parametrize("method", ["idas", "cvodes", pytest.param("idas_c", marks=pytest.mark.skipif(
+    sundials_missing() is not None, reason=str(sundials_missing())))])
 def test_error_decreases_as_the_tolerance_tightens(bench, method):
     r, _, _ = bench
     rtols, errs = _errors(r, method)

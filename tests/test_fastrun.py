@@ -16,6 +16,8 @@ from symflex.cli import main
 from symflex.fastrun_record import range_bounds, write_record
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sundials_probe import sundials_missing  # noqa: E402
 HEAVY = ("numpy", "casadi", "sympy", "yaml", "scipy", "jinja2", "matplotlib")
 
 # a warm run in a fresh interpreter: its exit code and the heavy packages it imported
@@ -85,17 +87,12 @@ CASES = {
 }
 
 
-def _sundials_missing() -> bool:     # the generated C driver (integrator idas_c) needs SUNDIALS's headers
-    import shutil
-    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-    return not cc or subprocess.run([cc, "-E", "-x", "c", "-"], input="#include <idas/idas.h>\n",
-                                    capture_output=True, text=True).returncode != 0
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_a_warm_run_gives_the_normal_paths_files_without_numpy_or_casadi(case, tmp_path):
-    if case.endswith("idas_c") and _sundials_missing():
-        pytest.skip("SUNDIALS IDAS headers not found (Debian/Ubuntu: apt-get install libsundials-dev)")
+    if case.endswith("idas_c") and sundials_missing():
+        pytest.skip(sundials_missing())
     example, edits = CASES[case]
     scene = _scene(tmp_path, example, edits)
     assert _run(scene, tmp_path / "normal") == 0                  # no record yet: the normal path, which writes one
@@ -119,8 +116,8 @@ def test_the_fourth_order_spin_up_scene_runs_warm_with_the_same_files(tmp_path):
 
 
 def _recorded(tmp_path, case="spin_up_beam idas"):
-    if case.endswith("idas_c") and _sundials_missing():
-        pytest.skip("SUNDIALS IDAS headers not found (Debian/Ubuntu: apt-get install libsundials-dev)")
+    if case.endswith("idas_c") and sundials_missing():
+        pytest.skip(sundials_missing())
     example, edits = CASES[case]
     scene = _scene(tmp_path, example, edits)
     assert _run(scene, tmp_path / "normal") == 0

@@ -34,20 +34,14 @@ from symflex.simulate import Options, evaluate_outputs, integrate
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sundials_probe import sundials_missing  # noqa: E402
 CMAKE = shutil.which("cmake")
 CC = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
 
 
 def _sundials_missing() -> str | None:
-    if not CMAKE:
-        return "cmake not installed"
-    if not CC:
-        return "no C compiler"
-    probe = subprocess.run([CC, "-E", "-x", "c", "-"], input="#include <idas/idas.h>\n", capture_output=True, text=True)
-    if probe.returncode:
-        return "SUNDIALS IDAS headers not found (Debian/Ubuntu: apt-get install libsundials-dev)"
-    return None
+    return "cmake not installed" if not CMAKE else sundials_missing()
 
 
 pytestmark = pytest.mark.skipif(_sundials_missing() is not None, reason=str(_sundials_missing()))
