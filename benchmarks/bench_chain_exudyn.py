@@ -2,6 +2,8 @@
 
     python benchmarks/bench_chain_exudyn.py                      # N = 4 and 14, 5 repeats
     python benchmarks/bench_chain_exudyn.py --n 14 --no-idas --elements 1 2 --steps 1000 2000 --plot chain.png
+    python benchmarks/bench_chain_exudyn.py --n 14 --no-idas --idas-c --modes 2 --pinned-modes 1 --rk-steps 4 12 \
+        --elements 1 --steps 1000 --repeats 3
 
 The case: N aluminium links (L = 0.5 m, E = 7e10 Pa, rho = 2700 kg/m^3, A = 1e-4 m^2, I = 1e-9 m^4) on
 revolute joints (link 1 at the origin, link i+1 at link i's tip), every joint angle 0.1 rad relative to
@@ -14,6 +16,8 @@ its parent, at rest, falling under g = (0, -9.81, 0) for 1 s. Measured: the last
   the first stable --rk-steps (steps per output), IDAS at rtol 1e-6 (3 modes). Reference: --ref-modes (4)
   modes per link, RK4 at 100 steps per output, so a row's error holds its time-step error and its
   mode-truncation error; the reference's own error is estimated from halved steps and one mode fewer.
+  With --idas-c, the pinned-mode chains also run through the generated C IDAS driver (integrator
+  idas_c, rtol 1e-6; a second build with the symbolic Jacobian it needs).
 * Exudyn: an ObjectANCFCable2D cable per link (--elements per link), RevoluteJoint2D pins on
   MarkerNodePosition (ground - link 1, tip - root: the root slope is free, i.e. the joint's rotation),
   gravity as LoadMassProportional; generalized-alpha, --steps fixed steps, Newton absolute tolerance 1e-6
@@ -162,6 +166,15 @@ def symflex_side(n, args, cache):
             run = symflex_limited(prep, b, Options("idas", 1e-6, 1e-8), args.repeats, args.idas_limit)
             steps = f", {STEPS[-1]} steps" if not isinstance(run, str) else ""
             rows.append(row("symflex", f"{modes} {short} modes/link, idas 1e-6{steps}", run))
+        if args.idas_c and ends == "pinned-free":      # the generated C driver: needs the analytic Jacobian
+            from symflex.pipeline import build, prepare
+            from symflex.scene import parse_scene
+            say(f"  symflex N={n}: idas_c rtol 1e-6 (the C driver; a build with the symbolic Jacobian)")
+            prep_c = prepare(parse_scene(scene_text(n, "symbolic", modes, ends), "."))
+            b_c = build(prep_c, cache)
+            symflex_run(prep_c, b_c, Options("idas_c", 1e-6, 1e-8), 1)     # builds the driver beside the library
+            run = symflex_run(prep_c, b_c, Options("idas_c", 1e-6, 1e-8), args.repeats)
+            rows.append(("symflex", f"{modes} {short} modes/link, idas_c 1e-6, {STEPS[-1]} steps", *run))
     # the reference's own error: its time-step error (RK4: (half - ref) / 15) plus at most its truncation
     # error, bounded by the change from one mode fewer (the modal series converges monotonically here)
     return rows, tip_errors(half, ref[2])[0] / 15.0 + tip_errors(fewer, ref[2])[0]
@@ -333,6 +346,8 @@ def main() -> int:
                     help="symflex build.jacobian (auto: the scene's; symbolic ones make big C, compiled at -O0)")
     ap.add_argument("--no-idas", action="store_true")
     ap.add_argument("--idas-limit", type=float, default=120.0, help="seconds per IDAS run")
+    ap.add_argument("--idas-c", action="store_true",
+                    help="also the generated C IDAS driver (integrator idas_c) on the pinned-mode chains")
     ap.add_argument("--elements", type=int, nargs="+", default=[2], help="Exudyn elements per link")
     ap.add_argument("--steps", type=int, nargs="+", default=[2000], help="Exudyn steps over 1 s")
     ap.add_argument("--ref-elements", type=int, default=4, help="Exudyn reference's elements per link")
