@@ -44,31 +44,24 @@ def _blocks(jac: ca.Function, pairs, nx: int) -> list[dict]:
 
 
 def kinematics_are_rates(dae: ca.Function, nx: int, nw: int) -> bool:
-    """True when the DAE's kinematic rows read q' = w exactly (d(ode_q)/d(x, z) is the constant [0 I 0]):
-    joint and modal coordinates. The driver's Newton solve then reduces to the size of z; otherwise
-    (rotation parameters of a floating body, q' = N(q) w) it is the full (x, z). Decided symbolically;
-    the rows w' = wdot that both reductions rely on are checked the same way."""
+    """True when the DAE's rows read q' = w and w' = wdot exactly (d(ode)/d(x, z) is the constant
+    [0 I 0 ; 0 0 I 0]): joint and modal coordinates. The driver then eliminates q and w and solves
+    Newton systems of the size of z; otherwise (rotation parameters of a floating body, q' = N(q) w) it
+    solves the full system in (x, z). Decided symbolically."""
     nq = nx - nw
+    if nq != nw or nq == 0:
+        return False
     args = [ca.MX.sym(dae.name_in(i), dae.sparsity_in(i)) for i in range(dae.n_in())]
-    every = ca.vertcat(*[ca.vec(a) for a in args])
     xz = ca.vertcat(args[1], args[2])
     J = ca.jacobian(dae(*args)[0], xz)
-
-    def constant(rows, want) -> bool:
-        if ca.depends_on(rows, every):
-            return False
-        # no dependence: the value at any point is the value (a point of ones: finite for the kinematics)
-        kin = ca.Function("kin", args, [ca.densify(rows)])
-        value = np.array(kin(*[np.ones(a.shape) for a in args])).reshape(want.shape)
-        return bool(np.array_equal(value, want))
-
-    w_rows = np.zeros((nw, xz.numel()))
-    w_rows[:, nx:nx + nw] = np.eye(nw)
-    if not constant(J[nq:, :], w_rows):
-        raise RuntimeError(f"{dae.name()}: the rows w' of the DAE must read w' = wdot")
-    q_rows = np.zeros((nq, xz.numel()))
-    q_rows[:, nq:nx] = np.eye(nq, nw)
-    return nq == nw and nq > 0 and constant(J[:nq, :], q_rows)
+    if ca.depends_on(J, ca.vertcat(*[ca.vec(a) for a in args])):
+        return False
+    # no dependence: the value at any point is the value (a point of ones: finite for the kinematics)
+    value = np.array(ca.Function("kin", args, [ca.densify(J)])(*[np.ones(a.shape) for a in args]))
+    want = np.zeros((nx, xz.numel()))
+    want[:nq, nq:nx] = np.eye(nq)
+    want[nq:, nx:nx + nw] = np.eye(nw)
+    return bool(np.array_equal(value.reshape(want.shape), want))
 
 
 def embedding_context(model: CasadiModel) -> dict:

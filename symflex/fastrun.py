@@ -307,27 +307,17 @@ def _sundials(rec: dict, X0, P, xf) -> float:
 def _idas_c(rec: dict, X0, P, xf) -> float:
     """The generated C IDAS driver the record names (``simulation.integrator: idas_c``), through
     symflex.idas_c's bindings; the wall time of its run."""
-    from .idas_c import Stats, bind
+    from .idas_c import DriverError, bind, drive
     try:
         fns = bind(ctypes.CDLL(rec["idas_c"]["driver"]), rec["name"])
     except (OSError, AttributeError) as e:
         raise Fallback(f"cannot load the IDAS driver ({e})") from None
     o, t = rec["options"], rec["t"]
-    T = (ctypes.c_double * (len(t) - 1))(*t[1:])
-    s = ctypes.c_void_p()
-    if fns["create"](ctypes.byref(s), o["rtol"], o["atol"], P):
-        raise Fallback("the IDAS driver refused its settings")
     try:
-        tic = time.perf_counter()
-        flag = fns["set_max_steps"](s, o["max_num_steps"]) or fns["init"](s, t[0], X0, None) or \
-            fns["run"](s, len(t) - 1, T, None, xf)
-        wall = time.perf_counter() - tic
-        fns["stats"](s, ctypes.byref(Stats()))
-    finally:
-        fns["free"](s)
-    if flag:
-        raise Fallback(f"the IDAS driver returned {flag}")
-    return wall
+        return drive(fns, o["rtol"], o["atol"], o["max_num_steps"], t[0], X0, P,
+                     (ctypes.c_double * (len(t) - 1))(*t[1:]), len(t) - 1, None, xf)[0]
+    except DriverError as e:
+        raise Fallback(str(e)) from None
 
 
 def _outputs(lib, rec: dict, xs: list, P) -> list:

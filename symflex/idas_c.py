@@ -88,8 +88,32 @@ def bind(lib: ctypes.CDLL, name: str) -> dict:
     return fns
 
 
-def run(library: str | Path, name: str, x0: np.ndarray, p: np.ndarray, t_grid: np.ndarray, rtol: float,
-        atol: float, max_num_steps: int, U: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+def drive(fns: dict, rtol: float, atol: float, max_num_steps: int, t0: float, x0, p, t, n: int, u, x_out) -> tuple:
+    """Create, integrate through the ``n`` times ``t`` (x(t[k]) into row k of ``x_out``) and free, with
+    ctypes buffers (``p``, ``u`` may be None). Returns (wall time of init and run, :class:`Stats`); raises
+    :class:`DriverError` with the driver's message."""
+    s = ctypes.c_void_p()
+
+    def check(code, what):
+        if code:
+            msg = fns["message"](s).decode() if s.value else ""
+            raise DriverError(f"idas_c {what} failed: {msg or fns['strerror'](code).decode()}")
+    check(fns["create"](ctypes.byref(s), rtol, atol, p), "create")
+    try:
+        check(fns["set_max_steps"](s, int(max_num_steps)), "set_max_steps")
+        tic = time.perf_counter()
+        check(fns["init"](s, float(t0), x0, u), "init")
+        check(fns["run"](s, n, t, u, x_out), "run")
+        wall = time.perf_counter() - tic
+        st = Stats()
+        fns["stats"](s, ctypes.byref(st))
+    finally:
+        fns["free"](s)
+    return wall, st
+
+
+def run(library: str | Path, name: str, x0, p, t_grid, rtol: float, atol: float, max_num_steps: int,
+        U=None) -> tuple:
     """Integrate from ``x0`` at ``t_grid[0]`` through ``t_grid[1:]``; ``U``: inputs held per interval
     (rows), or None for their scene defaults. Returns (states (n_t, nx), IDAS's counters and the wall
     time of the call). Raises :class:`DriverError` with the driver's message."""
@@ -101,25 +125,9 @@ def run(library: str | Path, name: str, x0: np.ndarray, p: np.ndarray, t_grid: n
     t = np.ascontiguousarray(t_grid[1:], dtype=float)
     out = np.zeros((len(t), len(x0)))
     uu = None if U is None else np.ascontiguousarray(U[:len(t)], dtype=float)
-    s = ctypes.c_void_p()
-
-    def check(code, what):
-        if code:
-            msg = fns["message"](s).decode() if s.value else ""
-            raise DriverError(f"idas_c {what} failed: {msg or fns['strerror'](code).decode()}")
-    check(fns["create"](ctypes.byref(s), rtol, atol, p.ctypes.data_as(dp) if p.size else None), "create")
-    try:
-        check(fns["set_max_steps"](s, int(max_num_steps)), "set_max_steps")
-        tic = time.perf_counter()
-        check(fns["init"](s, float(t_grid[0]), x0.ctypes.data_as(dp), None if uu is None else uu.ctypes.data_as(dp)),
-              "init")
-        check(fns["run"](s, len(t), t.ctypes.data_as(dp), None if uu is None else uu.ctypes.data_as(dp),
-                         out.ctypes.data_as(dp)), "run")
-        wall = time.perf_counter() - tic
-        st = Stats()
-        fns["stats"](s, ctypes.byref(st))
-    finally:
-        fns["free"](s)
+    wall, st = drive(fns, rtol, atol, max_num_steps, t_grid[0], x0.ctypes.data_as(dp),
+                     p.ctypes.data_as(dp) if p.size else None, t.ctypes.data_as(dp), len(t),
+                     None if uu is None else uu.ctypes.data_as(dp), out.ctypes.data_as(dp))
     stats = {"method": "idas_c", "nsteps": st.steps, "nfevals": st.residuals, "njevals": st.jacobians,
              "nlinsetups": st.setups, "nniters": st.newton_iterations, "nncfails": st.newton_failures,
              "netfails": st.error_test_failures, "success": True, "wall_time_s": wall}

@@ -329,16 +329,22 @@ static void own_ops(N_Vector v) {
   v->ops->nvscaleaddmulti = v_scaleaddmulti;
 }
 
-/* IDAS's residual F = (x' - ode ; alg) in y = (x, z). */
+/* IDAS's variables are y = (x, z), and F = (x' - ode ; alg). */
+static const double *dae_z(free_beam_idas *s, const double *y, const double *yd) {
+  (void)s; (void)yd;
+  return y + NX_;
+}
+#define NF_ NX_
+
 static int residual(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *user) {
   free_beam_idas *s = (free_beam_idas *)user;
   const double *y = N_VGetArrayPointer(yy), *yd = N_VGetArrayPointer(yp), *u;
   double *r = N_VGetArrayPointer(rr);
   int i, flag;
   if (inputs(&s->wk, t, s->p, s->use_default ? NULL : s->u, &u)) return -1;
-  flag = eval_dae(&s->wk, t, y, y + NX_, u, s->p, r, r + NX_);
+  flag = eval_dae(&s->wk, t, y, dae_z(s, y, yd), u, s->p, s->ode, r + NF_);
   if (flag) return flag < 0 ? -1 : 1;     /* non-finite: recoverable (IDAS cuts the step) */
-  for (i = 0; i < NX_; ++i) r[i] = yd[i] - r[i];
+  for (i = 0; i < NF_; ++i) r[i] = yd[i] - s->ode[i];
   return 0;
 }
 
@@ -399,12 +405,11 @@ static int jacobian(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, N_V
                     void *user, N_Vector tmp1, N_Vector tmp2, N_Vector tmp3) {
   free_beam_idas *s = (free_beam_idas *)user;
   const double *y = N_VGetArrayPointer(yy), *u;
-  double *S = SUNDenseMatrix_Data(A), c1 = 1.0 / cj, v;
+  double *S = SUNDenseMatrix_Data(A), v;
   int i, j, flag;
   (void)rr; (void)tmp1; (void)tmp2; (void)tmp3;
   if (inputs(&s->wk, t, s->p, s->use_default ? NULL : s->u, &u)) return -1;
-  (void)yp;
-  flag = eval_jac(&s->wk, t, y, y + NX_, u, s->p, s->Jf);
+  flag = eval_jac(&s->wk, t, y, dae_z(s, y, N_VGetArrayPointer(yp)), u, s->p, s->Jf);
   if (flag) return flag < 0 ? -1 : 1;
   s->cj = cj;
   for (j = 0; j < NS_; ++j)
@@ -412,7 +417,6 @@ static int jacobian(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, N_V
       v = JF(i, j);
       S[(size_t)j * NS_ + i] = i < NX_ ? (i == j ? cj : 0.0) - v : v;
     }
-  (void)c1;
   return 0;
 }
 
@@ -428,14 +432,11 @@ static int ls_setup(SUNLinearSolver ls, SUNMatrix A) {
 
 static int ls_solve(SUNLinearSolver ls, SUNMatrix A, N_Vector x, N_Vector b, sunrealtype tol) {
   free_beam_idas *s = (free_beam_idas *)ls->content;
-  double *restrict v = s->v, *d = N_VGetArrayPointer(x), c1 = 1.0 / s->cj;
+  double *d = N_VGetArrayPointer(x);
   const double *bb = N_VGetArrayPointer(b);
-  int i;
   (void)tol;
-  (void)c1;
-  memcpy(v, bb, (size_t)NY_ * sizeof(double));   /* x and b may be one vector */
-  lu_solve(SUNDenseMatrix_Data(A), NS_, s->piv, v);
-  for (i = 0; i < NY_; ++i) d[i] = v[i];
+  if (d != bb) memcpy(d, bb, (size_t)NY_ * sizeof(double));
+  lu_solve(SUNDenseMatrix_Data(A), NS_, s->piv, d);
   return SUNLS_SUCCESS;
 }
 
