@@ -387,8 +387,8 @@ def _with_integrator(path: Path, integrator: str, extra: str = ""):
     return parse_scene(text + extra, path.parent)
 
 
-@pytest.mark.parametrize("scene_file", ["flexible_slider_crank.yaml",
-                                        pytest.param("two_link_arm.yaml", marks=pytest.mark.slow)])
+@pytest.mark.slow      # the default run covers idas_c end to end through tests/test_fastrun.py (two-mass)
+@pytest.mark.parametrize("scene_file", ["flexible_slider_crank.yaml", "two_link_arm.yaml"])
 def test_symflex_runs_the_c_driver_as_integrator_idas_c(scene_file):
     """``simulation.integrator: idas_c`` (symflex.idas_c): symflex builds the generated driver beside the
     library and integrates through it in one call. At the scene's tolerances it is within 1e-6 of the
